@@ -1,0 +1,132 @@
+//! The experiment flags every experiment-taking command shares.
+
+use clap::Args;
+use gdamp::config::{self, Arrangement, Experiment, Overrides};
+use std::path::PathBuf;
+
+/// `--config FILE` or `--preset NAME`, then per-parameter overrides.
+#[derive(Debug, Clone, Args)]
+pub struct ExperimentArgs {
+    /// Experiment file (TOML); see `gdamp preset show bannerman2011` for the format.
+    #[arg(long, value_name = "FILE", conflicts_with = "preset", help_heading = "Experiment")]
+    pub config: Option<PathBuf>,
+    /// Built-in preset (bannerman2011).
+    #[arg(long, value_name = "NAME", help_heading = "Experiment")]
+    pub preset: Option<String>,
+    /// Inner box length along x, between the end walls (m).
+    #[arg(long, value_name = "M", help_heading = "Experiment overrides")]
+    pub box_length_m: Option<f64>,
+    /// Inner box width along y (m).
+    #[arg(long, value_name = "M", help_heading = "Experiment overrides")]
+    pub box_width_m: Option<f64>,
+    /// Inner box height along z (m).
+    #[arg(long, value_name = "M", help_heading = "Experiment overrides")]
+    pub box_height_m: Option<f64>,
+    /// Box mass (kg).
+    #[arg(long, value_name = "KG", help_heading = "Experiment overrides")]
+    pub box_mass_kg: Option<f64>,
+    /// Number of beads.
+    #[arg(long, value_name = "N", help_heading = "Experiment overrides")]
+    pub n_particles: Option<usize>,
+    /// Bead diameter (m).
+    #[arg(long, value_name = "M", help_heading = "Experiment overrides")]
+    pub particle_diameter_m: Option<f64>,
+    /// Mass of one bead (kg).
+    #[arg(long, value_name = "KG", help_heading = "Experiment overrides")]
+    pub particle_mass_kg: Option<f64>,
+    /// Unloaded spring frequency sqrt(k/M)/2pi (Hz).
+    #[arg(long, value_name = "HZ", conflicts_with = "spring_k_n_m", help_heading = "Experiment overrides")]
+    pub unloaded_hz: Option<f64>,
+    /// Spring constant (N/m).
+    #[arg(long, value_name = "N_PER_M", help_heading = "Experiment overrides")]
+    pub spring_k_n_m: Option<f64>,
+    /// Bead-bead coefficient of restitution.
+    #[arg(long, value_name = "E", help_heading = "Experiment overrides")]
+    pub e_pp: Option<f64>,
+    /// Bead-wall coefficient of restitution.
+    #[arg(long, value_name = "E", help_heading = "Experiment overrides")]
+    pub e_pw: Option<f64>,
+    /// Collisions slower than this (normal speed) are elastic: the inelastic-collapse remedy (m/s).
+    #[arg(long, value_name = "M_PER_S", help_heading = "Experiment overrides")]
+    pub elastic_below_m_s: Option<f64>,
+    /// Release amplitude Delta0 (free decay), or drive amplitude X (shaker) (m).
+    #[arg(long, value_name = "M", help_heading = "Experiment overrides")]
+    pub amplitude_m: Option<f64>,
+    /// Gravity vector, m/s^2, as X,Y,Z (x along the box axis).
+    #[arg(long, value_name = "X,Y,Z", value_parser = parse_vec3, allow_hyphen_values = true, help_heading = "Experiment overrides")]
+    pub gravity_m_s2: Option<[f64; 3]>,
+    /// Simulated time (s).
+    #[arg(long, value_name = "S", help_heading = "Experiment overrides")]
+    pub duration_s: Option<f64>,
+    /// Random seed of the initial bead arrangement.
+    #[arg(long, value_name = "N", help_heading = "Experiment overrides")]
+    pub seed: Option<u64>,
+    /// Initial arrangement of the beads.
+    #[arg(long, value_enum, help_heading = "Experiment overrides")]
+    pub initial: Option<Arrangement>,
+}
+
+fn parse_vec3(s: &str) -> Result<[f64; 3], String> {
+    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+    if parts.len() != 3 {
+        return Err(format!("expected three numbers X,Y,Z, got `{s}`"));
+    }
+    let mut v = [0.0; 3];
+    for (i, p) in parts.iter().enumerate() {
+        v[i] = p
+            .parse::<f64>()
+            .map_err(|_| format!("expected a number, got `{p}` in `{s}`"))?;
+    }
+    Ok(v)
+}
+
+impl ExperimentArgs {
+    /// True when neither `--config` nor `--preset` was given.
+    #[allow(dead_code)]
+    pub fn is_empty(&self) -> bool {
+        self.config.is_none() && self.preset.is_none()
+    }
+
+    /// The overrides as the library's type.
+    pub fn overrides(&self) -> Overrides {
+        Overrides {
+            box_length_m: self.box_length_m,
+            box_width_m: self.box_width_m,
+            box_height_m: self.box_height_m,
+            box_mass_kg: self.box_mass_kg,
+            n_particles: self.n_particles,
+            particle_diameter_m: self.particle_diameter_m,
+            particle_mass_kg: self.particle_mass_kg,
+            unloaded_hz: self.unloaded_hz,
+            spring_k_n_m: self.spring_k_n_m,
+            e_pp: self.e_pp,
+            e_pw: self.e_pw,
+            elastic_below_m_s: self.elastic_below_m_s,
+            amplitude_m: self.amplitude_m,
+            gravity_m_s2: self.gravity_m_s2,
+            duration_s: self.duration_s,
+            seed: self.seed,
+            initial: self.initial,
+            ..Default::default()
+        }
+    }
+
+    /// Loads the file or preset (`default_preset` when neither is given),
+    /// applies the overrides and validates.
+    pub fn load(&self, default_preset: Option<&str>) -> gdamp::Result<Experiment> {
+        let mut exp = match (&self.config, &self.preset, default_preset) {
+            (Some(path), _, _) => Experiment::from_file(path)?,
+            (None, Some(name), _) => config::preset(name)?,
+            (None, None, Some(name)) => config::preset(name)?,
+            (None, None, None) => {
+                return Err(gdamp::Error::param(
+                    "config",
+                    "no experiment given: pass --config FILE or --preset NAME",
+                ))
+            }
+        };
+        exp.apply(&self.overrides());
+        exp.validate()?;
+        Ok(exp)
+    }
+}

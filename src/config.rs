@@ -1,0 +1,541 @@
+//! Experiment files: one TOML file describes a set-up (box, spring or drive,
+//! beads, restitution, gravity, initial state, camera, sensors).
+//!
+//! Built-in presets are named after their papers:
+//!
+//! * `bannerman2011`: seed 000 (Bannerman et al., PRE 84, 011301, 2011), the
+//!   microgravity free-decay damper: 37 beads of 10 mm and 4.04 g in a 434 g
+//!   box on a spring of unloaded frequency 1.23 Hz, released from 107.5 mm,
+//!   e_pp = 0.75, e_pw = 0.76, 52 mm x 52 mm cross-section, 40 mm long.
+//!   The box-to-beads mass ratio is the seed table's 434 / (37 x 4.04) = 2.90,
+//!   not DynamO's default of 2.93; we follow the table.
+//!
+//! Units are SI and in every key's name. Command-line flags override the file
+//! through [`Overrides`]. [`Experiment::validate`] names the key at fault.
+
+use crate::error::{Error, Result};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// A complete experiment description.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Experiment {
+    /// Short name (the preset's name, or the user's).
+    #[serde(default)]
+    pub name: String,
+    /// Free text.
+    #[serde(default)]
+    pub description: String,
+    /// The container.
+    #[serde(rename = "box")]
+    pub container: BoxConfig,
+    /// The spring the box hangs on (free-decay experiments).
+    #[serde(default)]
+    pub spring: SpringConfig,
+    /// A prescribed enclosure motion x = X sin(w t) (shaker experiments).
+    /// When present, the spring is ignored and the walls have infinite mass.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub drive: Option<DriveConfig>,
+    /// The granulate.
+    pub particles: ParticleConfig,
+    /// Coefficients of restitution.
+    pub restitution: RestitutionConfig,
+    /// A constant gravity vector, m/s^2 (x along the box axis).
+    #[serde(default)]
+    pub gravity_m_s2: [f64; 3],
+    /// Initial state.
+    pub initial: InitialConfig,
+    /// Run length, sampling and seed.
+    #[serde(default)]
+    pub run: RunConfig,
+    /// How a camera films the run (used by `render`).
+    #[serde(default)]
+    pub camera: CameraConfig,
+}
+
+/// The box (container). Lengths are inner dimensions.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BoxConfig {
+    /// Inner length along x, between the end walls (m).
+    pub length_m: f64,
+    /// Inner width along y (m).
+    pub width_m: f64,
+    /// Inner height along z (m).
+    pub height_m: f64,
+    /// Mass of the box (m).
+    pub mass_kg: f64,
+}
+
+/// The linear spring. Give `unloaded_hz` or `k_n_m`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SpringConfig {
+    /// Frequency of the empty box on the spring, f0 = sqrt(k/M) / 2 pi (Hz).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub unloaded_hz: Option<f64>,
+    /// Spring constant (N/m).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub k_n_m: Option<f64>,
+}
+
+/// Prescribed sinusoidal motion of the enclosure.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DriveConfig {
+    /// Drive frequency (Hz).
+    pub freq_hz: f64,
+    /// Displacement amplitude X of x = X sin(w t) (m).
+    pub amplitude_m: f64,
+    /// Mass of the enclosure, which adds M_enc a to the measured force (kg).
+    #[serde(default)]
+    pub enclosure_mass_kg: f64,
+}
+
+/// The beads: all alike.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ParticleConfig {
+    /// Number of beads.
+    pub n: usize,
+    /// Diameter sigma (m).
+    pub diameter_m: f64,
+    /// Mass of one bead (kg).
+    pub mass_kg: f64,
+}
+
+/// Constant coefficients of restitution.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RestitutionConfig {
+    /// Bead-bead normal restitution.
+    pub e_pp: f64,
+    /// Bead-wall normal restitution (end walls and side walls).
+    pub e_pw: f64,
+    /// Inelastic-collapse remedy: collisions whose normal approach speed is
+    /// below this are elastic (m/s). See `sim` for why the result does not
+    /// depend on it.
+    #[serde(default = "default_collapse_speed")]
+    pub elastic_below_m_s: f64,
+}
+
+fn default_collapse_speed() -> f64 {
+    1e-4
+}
+
+/// How the beads start.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Arrangement {
+    /// A random loose packing at rest against the +x end wall (seed 000's
+    /// "collected" start, which Eq. 17 assumes).
+    #[default]
+    Collected,
+    /// At random across the whole box, at rest.
+    Spread,
+}
+
+/// Initial state of the box and beads.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InitialConfig {
+    /// Release displacement Delta0 of the box from the spring's rest position (m).
+    pub amplitude_m: f64,
+    /// Initial arrangement of the beads.
+    #[serde(default)]
+    pub arrangement: Arrangement,
+}
+
+/// Run length, output sampling and random seed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunConfig {
+    /// Simulated time (s).
+    #[serde(default = "default_duration")]
+    pub duration_s: f64,
+    /// Output sample rate (Hz).
+    #[serde(default = "default_sample_hz")]
+    pub sample_hz: f64,
+    /// Seed of the initial arrangement.
+    #[serde(default = "default_seed")]
+    pub seed: u64,
+}
+
+fn default_duration() -> f64 {
+    10.0
+}
+fn default_sample_hz() -> f64 {
+    1000.0
+}
+fn default_seed() -> u64 {
+    1
+}
+
+impl Default for RunConfig {
+    fn default() -> Self {
+        RunConfig {
+            duration_s: default_duration(),
+            sample_hz: default_sample_hz(),
+            seed: default_seed(),
+        }
+    }
+}
+
+/// The camera that films the run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraConfig {
+    /// Frame rate (frames per second).
+    #[serde(default = "default_fps")]
+    pub fps: f64,
+    /// Image scale (metres per pixel).
+    #[serde(default = "default_scale")]
+    pub scale_m_per_px: f64,
+}
+
+fn default_fps() -> f64 {
+    500.0
+}
+fn default_scale() -> f64 {
+    1.0 / 3000.0
+}
+
+impl Default for CameraConfig {
+    fn default() -> Self {
+        CameraConfig {
+            fps: default_fps(),
+            scale_m_per_px: default_scale(),
+        }
+    }
+}
+
+/// Names of the built-in presets.
+pub const PRESETS: &[&str] = &["bannerman2011"];
+
+/// The built-in preset `name`.
+pub fn preset(name: &str) -> Result<Experiment> {
+    match name {
+        "bannerman2011" => Ok(bannerman2011()),
+        _ => Err(Error::param(
+            "preset",
+            format!("unknown preset `{name}`: expected one of {}", PRESETS.join(", ")),
+        )),
+    }
+}
+
+fn bannerman2011() -> Experiment {
+    Experiment {
+        name: "bannerman2011".into(),
+        description: "Seed 000: Bannerman et al., PRE 84, 011301 (2011), microgravity free-decay damper".into(),
+        container: BoxConfig {
+            length_m: 0.040,
+            width_m: 0.052,
+            height_m: 0.052,
+            mass_kg: 0.434,
+        },
+        spring: SpringConfig {
+            unloaded_hz: Some(1.23),
+            k_n_m: None,
+        },
+        drive: None,
+        particles: ParticleConfig {
+            n: 37,
+            diameter_m: 0.010,
+            mass_kg: 0.00404,
+        },
+        restitution: RestitutionConfig {
+            e_pp: 0.75,
+            e_pw: 0.76,
+            elastic_below_m_s: default_collapse_speed(),
+        },
+        gravity_m_s2: [0.0; 3],
+        initial: InitialConfig {
+            amplitude_m: 0.1075,
+            arrangement: Arrangement::Collected,
+        },
+        run: RunConfig::default(),
+        camera: CameraConfig::default(),
+    }
+}
+
+/// Values given on the command line; each `Some` replaces the file's value.
+#[derive(Debug, Clone, Default)]
+pub struct Overrides {
+    pub box_length_m: Option<f64>,
+    pub box_width_m: Option<f64>,
+    pub box_height_m: Option<f64>,
+    pub box_mass_kg: Option<f64>,
+    pub n_particles: Option<usize>,
+    pub particle_diameter_m: Option<f64>,
+    pub particle_mass_kg: Option<f64>,
+    pub unloaded_hz: Option<f64>,
+    pub spring_k_n_m: Option<f64>,
+    pub e_pp: Option<f64>,
+    pub e_pw: Option<f64>,
+    pub elastic_below_m_s: Option<f64>,
+    pub amplitude_m: Option<f64>,
+    pub gravity_m_s2: Option<[f64; 3]>,
+    pub duration_s: Option<f64>,
+    pub sample_hz: Option<f64>,
+    pub seed: Option<u64>,
+    pub initial: Option<Arrangement>,
+    pub drive_hz: Option<f64>,
+    pub enclosure_mass_kg: Option<f64>,
+}
+
+impl Experiment {
+    /// Reads an experiment file. Unknown keys and bad values are errors that
+    /// name the file, the line and the key.
+    pub fn from_file(path: impl AsRef<Path>) -> Result<Self> {
+        let path = path.as_ref();
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        Self::from_toml(&text).map_err(|e| match e {
+            Error::Parse { line, msg, .. } => Error::parse(path, line, msg),
+            Error::Invalid(msg) => Error::file(path, msg),
+            other => other,
+        })
+    }
+
+    /// Parses an experiment from TOML text.
+    pub fn from_toml(text: &str) -> Result<Self> {
+        toml::from_str::<Experiment>(text).map_err(|e| {
+            let msg = e.message().to_string();
+            match e.span() {
+                Some(span) => {
+                    let line = text[..span.start.min(text.len())].matches('\n').count() as u64 + 1;
+                    Error::Parse {
+                        path: "<experiment>".into(),
+                        line,
+                        msg,
+                    }
+                }
+                None => Error::invalid(msg),
+            }
+        })
+    }
+
+    /// The experiment as TOML text, ready to copy and edit.
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).expect("experiment serialises")
+    }
+
+    /// Applies command-line overrides.
+    pub fn apply(&mut self, o: &Overrides) {
+        macro_rules! set {
+            ($field:expr, $v:expr) => {
+                if let Some(v) = $v {
+                    $field = v;
+                }
+            };
+        }
+        set!(self.container.length_m, o.box_length_m);
+        set!(self.container.width_m, o.box_width_m);
+        set!(self.container.height_m, o.box_height_m);
+        set!(self.container.mass_kg, o.box_mass_kg);
+        set!(self.particles.n, o.n_particles);
+        set!(self.particles.diameter_m, o.particle_diameter_m);
+        set!(self.particles.mass_kg, o.particle_mass_kg);
+        if let Some(f) = o.unloaded_hz {
+            self.spring.unloaded_hz = Some(f);
+            self.spring.k_n_m = None;
+        }
+        if let Some(k) = o.spring_k_n_m {
+            self.spring.k_n_m = Some(k);
+            self.spring.unloaded_hz = None;
+        }
+        set!(self.restitution.e_pp, o.e_pp);
+        set!(self.restitution.e_pw, o.e_pw);
+        set!(self.restitution.elastic_below_m_s, o.elastic_below_m_s);
+        set!(self.gravity_m_s2, o.gravity_m_s2);
+        set!(self.run.duration_s, o.duration_s);
+        set!(self.run.sample_hz, o.sample_hz);
+        set!(self.run.seed, o.seed);
+        set!(self.initial.arrangement, o.initial);
+        match &mut self.drive {
+            Some(d) => {
+                set!(d.amplitude_m, o.amplitude_m);
+                set!(d.freq_hz, o.drive_hz);
+                set!(d.enclosure_mass_kg, o.enclosure_mass_kg);
+            }
+            None => set!(self.initial.amplitude_m, o.amplitude_m),
+        }
+    }
+
+    /// Spring constant k (N/m), from `k_n_m` or from `unloaded_hz` and the box mass.
+    pub fn spring_k_n_m(&self) -> f64 {
+        match (self.spring.k_n_m, self.spring.unloaded_hz) {
+            (Some(k), _) => k,
+            (None, Some(f)) => self.container.mass_kg * (2.0 * std::f64::consts::PI * f).powi(2),
+            (None, None) => f64::NAN,
+        }
+    }
+
+    /// Total oscillating mass M + N m (kg).
+    pub fn total_mass_kg(&self) -> f64 {
+        self.container.mass_kg + self.particles.n as f64 * self.particles.mass_kg
+    }
+
+    /// Frequency if the granulate moved with the box, f0 sqrt(M / (M + N m)) (Hz).
+    pub fn loaded_hz(&self) -> f64 {
+        (self.spring_k_n_m() / self.total_mass_kg()).sqrt() / (2.0 * std::f64::consts::PI)
+    }
+
+    /// Checks every value; the error names the key (as in the TOML file) and
+    /// the range expected.
+    pub fn validate(&self) -> Result<()> {
+        fn positive(key: &str, v: f64) -> Result<()> {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(Error::param(key, format!("must be a positive number, got {v}")))
+            }
+        }
+        fn unit(key: &str, v: f64) -> Result<()> {
+            if (0.0..=1.0).contains(&v) {
+                Ok(())
+            } else {
+                Err(Error::param(key, format!("must lie in [0, 1], got {v}")))
+            }
+        }
+        let b = &self.container;
+        positive("box.length_m", b.length_m)?;
+        positive("box.width_m", b.width_m)?;
+        positive("box.height_m", b.height_m)?;
+        positive("box.mass_kg", b.mass_kg)?;
+        let p = &self.particles;
+        positive("particles.diameter_m", p.diameter_m)?;
+        positive("particles.mass_kg", p.mass_kg)?;
+        for (key, side) in [
+            ("box.length_m", b.length_m),
+            ("box.width_m", b.width_m),
+            ("box.height_m", b.height_m),
+        ] {
+            if p.n > 0 && side < p.diameter_m {
+                return Err(Error::param(
+                    key,
+                    format!(
+                        "box too small for its beads: {side} m is less than the bead diameter {} m",
+                        p.diameter_m
+                    ),
+                ));
+            }
+        }
+        // Random loose packing cannot exceed ~0.55 in a bounded box; refuse
+        // fills the packer could never place.
+        let v_box = b.length_m * b.width_m * b.height_m;
+        let v_beads = p.n as f64 * std::f64::consts::PI / 6.0 * p.diameter_m.powi(3);
+        if v_beads > 0.5 * v_box {
+            return Err(Error::param(
+                "particles.n",
+                format!(
+                    "box too small for its beads: {} beads fill {:.0} % of the box volume; at most 50 % can be placed",
+                    p.n,
+                    100.0 * v_beads / v_box
+                ),
+            ));
+        }
+        let r = &self.restitution;
+        unit("restitution.e_pp", r.e_pp)?;
+        unit("restitution.e_pw", r.e_pw)?;
+        if !(r.elastic_below_m_s.is_finite() && r.elastic_below_m_s >= 0.0) {
+            return Err(Error::param(
+                "restitution.elastic_below_m_s",
+                format!("must be a non-negative number, got {}", r.elastic_below_m_s),
+            ));
+        }
+        if self.gravity_m_s2.iter().any(|g| !g.is_finite()) {
+            return Err(Error::param("gravity_m_s2", "must be three finite numbers"));
+        }
+        match &self.drive {
+            Some(d) => {
+                positive("drive.freq_hz", d.freq_hz)?;
+                if !(d.amplitude_m.is_finite() && d.amplitude_m >= 0.0) {
+                    return Err(Error::param("drive.amplitude_m", format!("must be >= 0, got {}", d.amplitude_m)));
+                }
+                if !(d.enclosure_mass_kg.is_finite() && d.enclosure_mass_kg >= 0.0) {
+                    return Err(Error::param(
+                        "drive.enclosure_mass_kg",
+                        format!("must be >= 0, got {}", d.enclosure_mass_kg),
+                    ));
+                }
+            }
+            None => {
+                match (self.spring.k_n_m, self.spring.unloaded_hz) {
+                    (Some(_), Some(_)) => {
+                        return Err(Error::param(
+                            "spring",
+                            "give either k_n_m or unloaded_hz, not both",
+                        ))
+                    }
+                    (None, None) => {
+                        return Err(Error::param("spring", "give k_n_m or unloaded_hz"))
+                    }
+                    (Some(k), None) => positive("spring.k_n_m", k)?,
+                    (None, Some(f)) => positive("spring.unloaded_hz", f)?,
+                }
+                if !self.initial.amplitude_m.is_finite() {
+                    return Err(Error::param("initial.amplitude_m", "must be a finite number"));
+                }
+            }
+        }
+        positive("run.duration_s", self.run.duration_s)?;
+        positive("run.sample_hz", self.run.sample_hz)?;
+        positive("camera.fps", self.camera.fps)?;
+        positive("camera.scale_m_per_px", self.camera.scale_m_per_px)?;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn preset_round_trips_through_toml() {
+        let e = preset("bannerman2011").unwrap();
+        let back = Experiment::from_toml(&e.to_toml()).unwrap();
+        assert_eq!(e, back);
+        e.validate().unwrap();
+        assert!((e.spring_k_n_m() - 25.92).abs() < 0.01, "{}", e.spring_k_n_m());
+        assert!((e.loaded_hz() - 1.061).abs() < 1e-3, "{}", e.loaded_hz());
+    }
+
+    #[test]
+    fn unknown_key_names_line_and_key() {
+        let mut text = preset("bannerman2011").unwrap().to_toml();
+        text.push_str("\n[extra]\nfoo = 1\n");
+        let err = Experiment::from_toml(&text).unwrap_err().to_string();
+        assert!(err.contains("extra"), "{err}");
+        let line = text.lines().position(|l| l.starts_with("[extra]")).unwrap() + 1;
+        assert!(err.contains(&format!(":{line}:")), "{err} vs line {line}");
+    }
+
+    #[test]
+    fn validation_names_the_key() {
+        let mut e = preset("bannerman2011").unwrap();
+        e.container.mass_kg = -1.0;
+        assert!(e.validate().unwrap_err().to_string().contains("box.mass_kg"));
+        let mut e = preset("bannerman2011").unwrap();
+        e.restitution.e_pp = 1.2;
+        assert!(e.validate().unwrap_err().to_string().contains("e_pp"));
+        let mut e = preset("bannerman2011").unwrap();
+        e.container.width_m = 0.005;
+        assert!(e.validate().unwrap_err().to_string().contains("too small"));
+        assert!(preset("nope").is_err());
+    }
+
+    #[test]
+    fn overrides_replace_values() {
+        let mut e = preset("bannerman2011").unwrap();
+        e.apply(&Overrides {
+            box_length_m: Some(0.065),
+            spring_k_n_m: Some(30.0),
+            ..Default::default()
+        });
+        assert_eq!(e.container.length_m, 0.065);
+        assert_eq!(e.spring.k_n_m, Some(30.0));
+        assert_eq!(e.spring.unloaded_hz, None);
+        e.validate().unwrap();
+    }
+}

@@ -1,0 +1,1 @@
+//! Camera frames of a simulation run (under construction).

@@ -1,0 +1,1 @@
+//! Sensor signals: noise, quantisation, lag, high-pass (under construction).

@@ -1,0 +1,1 @@
+//! The event-driven simulator (under construction).
