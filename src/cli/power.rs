@@ -128,7 +128,7 @@ pub fn run(args: Cmd) -> anyhow::Result<()> {
     let (force, accel) = power::read_recording(force_path, args.accel.as_deref(), args.columns.as_ref())?;
     let report = power::estimate_power(&force, &accel, &opts)?;
     if let Some(plot) = &args.plot {
-        power::plot_power(plot, &force, &accel, &report)?;
+        power::plot_power(plot, &force, &accel, &report, &opts)?;
     }
     if args.json {
         super::print_json(&report)?;

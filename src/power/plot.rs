@@ -4,7 +4,7 @@
 //! enclosed area is the energy per cycle).
 
 use super::spectrum::{linear_fit, taper};
-use super::{PowerReport, Signal};
+use super::{PowerOptions, PowerReport, Signal};
 use crate::error::Result;
 use crate::plot::{de, palette, padded_range, DrawResult, Figure};
 use plotters::coord::Shift;
@@ -16,11 +16,18 @@ use std::path::Path;
 /// Harmonics drawn in the spectra and used for the loop.
 const PLOT_HARMONICS: usize = 25;
 
-/// Draws the figure of `report` for these records into `path` (.png or .svg).
-pub fn plot_power(path: &Path, force: &Signal, accel: &Signal, report: &PowerReport) -> Result<()> {
+/// Draws the figure of `report` for these records into `path` (.png or .svg);
+/// the force spectrum is that of f - M_enc a when `opts` has an enclosure mass.
+pub fn plot_power(path: &Path, force: &Signal, accel: &Signal, report: &PowerReport, opts: &PowerOptions) -> Result<()> {
     let dt = accel.dt_s;
     let seg = accel.values.len().min(1 << 16);
-    let f_amp = amplitude_spectrum(&force.values, seg);
+    let f_amp = if opts.enclosure_mass_kg != 0.0 {
+        let m = opts.enclosure_mass_kg;
+        let corrected: Vec<f64> = force.values.iter().zip(&accel.values).map(|(f, a)| f - m * a).collect();
+        amplitude_spectrum(&corrected, seg)
+    } else {
+        amplitude_spectrum(&force.values, seg)
+    };
     let a_amp = amplitude_spectrum(&accel.values, seg);
     let bin = 1.0 / (seg as f64 * dt);
     let k_show = report.harmonics.len().min(PLOT_HARMONICS);
