@@ -254,7 +254,8 @@ fn agrees_with_direct_dft_references_on_small_records() {
         assert!((r.power_w - want).abs() < 1e-9 * want.abs().max(1e-3), "harmonics {} vs {want}", r.power_w);
         let opts = PowerOptions { drive_hz: Some(fd), all_bins: true, ..Default::default() };
         let r = run(&fs, &asg, &opts);
-        let nb = ((r.cycles_used as f64 / fd) / dt).round() as usize;
+        let nb = r.all_bins_samples.expect("all-bins length");
+        assert!(nb as f64 * dt * fd > 0.95 * r.cycles_used as f64 - 1.0);
         let want = direct_all_bins(&f[..nb], &a[..nb], dt);
         assert!((r.power_w - want).abs() < 1e-9 * want.abs().max(1e-3), "all bins {} vs {want}", r.power_w);
     }

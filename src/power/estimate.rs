@@ -172,11 +172,10 @@ pub fn estimate_power(force: &Signal, accel: &Signal, opts: &PowerOptions) -> Re
     }
     let power_std_w = if noise_js.is_empty() { None } else { Some(var_sum.sqrt()) };
 
-    let power_w = if opts.all_bins {
-        let n_b = ((m as f64 / drive_hz) / dt).round() as usize;
-        all_bins_power(f, a, n_b.clamp(2, n), dt, opts)
-    } else {
-        p_sum
+    let all_bins_samples = opts.all_bins.then(|| all_bins_length(m, drive_hz, dt, n));
+    let power_w = match all_bins_samples {
+        Some(n_b) => all_bins_power(f, a, n_b, dt, opts),
+        None => p_sum,
     };
     let w = 2.0 * PI * drive_hz;
     let a1 = harmonics[0].accel_amplitude_m_s2;
@@ -196,6 +195,7 @@ pub fn estimate_power(force: &Signal, accel: &Signal, opts: &PowerOptions) -> Re
         velocity_amplitude_m_s: x * w,
         gamma: a1 / opts.gravity_m_s2,
         power_std_w,
+        all_bins_samples,
         power_harmonics_w: p_sum,
         e_max_j: e_max,
         efficiency: e_max.map(|e| energy / e),
@@ -329,6 +329,23 @@ fn median(v: &mut [f64]) -> f64 {
     } else {
         m
     }
+}
+
+/// Samples for the all-bins formula: round(M' T_d / dt) for the largest
+/// M' <= M (at most 5 % fewer periods) that makes the length 7-smooth, so the
+/// FFT needs no Bluestein buffers (on a 24M-sample record those are 1 GB).
+pub(crate) fn all_bins_length(m: usize, drive_hz: f64, dt: f64, n: usize) -> usize {
+    let len = |mm: usize| (((mm as f64 / drive_hz) / dt).round() as usize).clamp(2, n);
+    let smooth = |mut x: usize| {
+        for p in [2, 3, 5, 7] {
+            while x % p == 0 {
+                x /= p;
+            }
+        }
+        x == 1
+    };
+    let lowest = m - m / 20;
+    (lowest.max(1)..=m).rev().map(len).find(|&l| smooth(l)).unwrap_or_else(|| len(m))
 }
 
 /// Seed 001 Eq. 8 over every bin of the DFT of the first `n_b` samples:

@@ -196,6 +196,9 @@ pub struct PowerReport {
     pub gamma: f64,
     /// Standard deviation of the harmonic-sum power from the noise, W.
     pub power_std_w: Option<f64>,
+    /// Samples the all-bins formula used (a whole number of periods, at most
+    /// 5 % fewer than `cycles_used`, chosen for a 7-smooth FFT length).
+    pub all_bins_samples: Option<usize>,
     /// The harmonic-sum power, W (equal to `power_w` unless `method` is all_bins).
     pub power_harmonics_w: f64,
     /// E_max = 4 m_p X^2 w^2, J (with a particle mass).
