@@ -121,7 +121,7 @@ pub struct RestitutionConfig {
 }
 
 fn default_collapse_speed() -> f64 {
-    1e-4
+    0.01
 }
 
 /// How the beads start.
@@ -219,7 +219,10 @@ pub fn preset(name: &str) -> Result<Experiment> {
         "bannerman2011" => Ok(bannerman2011()),
         _ => Err(Error::param(
             "preset",
-            format!("unknown preset `{name}`: expected one of {}", PRESETS.join(", ")),
+            format!(
+                "unknown preset `{name}`: expected one of {}",
+                PRESETS.join(", ")
+            ),
         )),
     }
 }
@@ -227,7 +230,9 @@ pub fn preset(name: &str) -> Result<Experiment> {
 fn bannerman2011() -> Experiment {
     Experiment {
         name: "bannerman2011".into(),
-        description: "Seed 000: Bannerman et al., PRE 84, 011301 (2011), microgravity free-decay damper".into(),
+        description:
+            "Seed 000: Bannerman et al., PRE 84, 011301 (2011), microgravity free-decay damper"
+                .into(),
         container: BoxConfig {
             length_m: 0.040,
             width_m: 0.052,
@@ -388,7 +393,10 @@ impl Experiment {
             if v.is_finite() && v > 0.0 {
                 Ok(())
             } else {
-                Err(Error::param(key, format!("must be a positive number, got {v}")))
+                Err(Error::param(
+                    key,
+                    format!("must be a positive number, got {v}"),
+                ))
             }
         }
         fn unit(key: &str, v: f64) -> Result<()> {
@@ -451,7 +459,10 @@ impl Experiment {
             Some(d) => {
                 positive("drive.freq_hz", d.freq_hz)?;
                 if !(d.amplitude_m.is_finite() && d.amplitude_m >= 0.0) {
-                    return Err(Error::param("drive.amplitude_m", format!("must be >= 0, got {}", d.amplitude_m)));
+                    return Err(Error::param(
+                        "drive.amplitude_m",
+                        format!("must be >= 0, got {}", d.amplitude_m),
+                    ));
                 }
                 if !(d.enclosure_mass_kg.is_finite() && d.enclosure_mass_kg >= 0.0) {
                     return Err(Error::param(
@@ -475,7 +486,10 @@ impl Experiment {
                     (None, Some(f)) => positive("spring.unloaded_hz", f)?,
                 }
                 if !self.initial.amplitude_m.is_finite() {
-                    return Err(Error::param("initial.amplitude_m", "must be a finite number"));
+                    return Err(Error::param(
+                        "initial.amplitude_m",
+                        "must be a finite number",
+                    ));
                 }
             }
         }
@@ -497,7 +511,11 @@ mod tests {
         let back = Experiment::from_toml(&e.to_toml()).unwrap();
         assert_eq!(e, back);
         e.validate().unwrap();
-        assert!((e.spring_k_n_m() - 25.92).abs() < 0.01, "{}", e.spring_k_n_m());
+        assert!(
+            (e.spring_k_n_m() - 25.92).abs() < 0.01,
+            "{}",
+            e.spring_k_n_m()
+        );
         assert!((e.loaded_hz() - 1.061).abs() < 1e-3, "{}", e.loaded_hz());
     }
 
@@ -515,7 +533,11 @@ mod tests {
     fn validation_names_the_key() {
         let mut e = preset("bannerman2011").unwrap();
         e.container.mass_kg = -1.0;
-        assert!(e.validate().unwrap_err().to_string().contains("box.mass_kg"));
+        assert!(e
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("box.mass_kg"));
         let mut e = preset("bannerman2011").unwrap();
         e.restitution.e_pp = 1.2;
         assert!(e.validate().unwrap_err().to_string().contains("e_pp"));

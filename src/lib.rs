@@ -21,6 +21,7 @@ pub mod io;
 pub mod plot;
 pub mod power;
 pub mod predict;
+pub mod progress;
 pub mod render;
 pub mod sim;
 pub mod track;

@@ -8,7 +8,12 @@ use std::path::PathBuf;
 #[derive(Debug, Clone, Args)]
 pub struct ExperimentArgs {
     /// Experiment file (TOML); see `gdamp preset show bannerman2011` for the format.
-    #[arg(long, value_name = "FILE", conflicts_with = "preset", help_heading = "Experiment")]
+    #[arg(
+        long,
+        value_name = "FILE",
+        conflicts_with = "preset",
+        help_heading = "Experiment"
+    )]
     pub config: Option<PathBuf>,
     /// Built-in preset (bannerman2011).
     #[arg(long, value_name = "NAME", help_heading = "Experiment")]
@@ -35,7 +40,12 @@ pub struct ExperimentArgs {
     #[arg(long, value_name = "KG", help_heading = "Experiment overrides")]
     pub particle_mass_kg: Option<f64>,
     /// Unloaded spring frequency sqrt(k/M)/2pi (Hz).
-    #[arg(long, value_name = "HZ", conflicts_with = "spring_k_n_m", help_heading = "Experiment overrides")]
+    #[arg(
+        long,
+        value_name = "HZ",
+        conflicts_with = "spring_k_n_m",
+        help_heading = "Experiment overrides"
+    )]
     pub unloaded_hz: Option<f64>,
     /// Spring constant (N/m).
     #[arg(long, value_name = "N_PER_M", help_heading = "Experiment overrides")]

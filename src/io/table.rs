@@ -93,10 +93,7 @@ pub fn read_table(path: impl AsRef<Path>, specs: &[ColumnSpec]) -> Result<Table>
         .flexible(false)
         .buffer_capacity(1 << 20)
         .from_reader(std::io::BufReader::with_capacity(1 << 20, file));
-    let header = rdr
-        .byte_headers()
-        .map_err(|e| csv_error(path, e))?
-        .clone();
+    let header = rdr.byte_headers().map_err(|e| csv_error(path, e))?.clone();
     if header.is_empty() {
         return Err(Error::file(path, "empty file: expected a CSV header line"));
     }
@@ -136,10 +133,7 @@ pub fn read_table(path: impl AsRef<Path>, specs: &[ColumnSpec]) -> Result<Table>
             }
         }
     }
-    let mut columns: Vec<Option<Vec<f64>>> = index
-        .iter()
-        .map(|i| i.map(|_| Vec::new()))
-        .collect();
+    let mut columns: Vec<Option<Vec<f64>>> = index.iter().map(|i| i.map(|_| Vec::new())).collect();
     let mut record = csv::ByteRecord::new();
     let mut first_line = 0u64;
     let mut jumps = Vec::new();
@@ -176,7 +170,11 @@ pub fn read_table(path: impl AsRef<Path>, specs: &[ColumnSpec]) -> Result<Table>
                 return Err(Error::parse(
                     path,
                     line,
-                    format!("column `{}`: expected a finite number, found `{}`", names[ci], String::from_utf8_lossy(cell)),
+                    format!(
+                        "column `{}`: expected a finite number, found `{}`",
+                        names[ci],
+                        String::from_utf8_lossy(cell)
+                    ),
                 ));
             }
             columns[k].as_mut().expect("selected").push(value);
@@ -200,7 +198,9 @@ fn parse_f64(cell: &[u8]) -> Option<f64> {
 fn csv_error(path: &Path, e: csv::Error) -> Error {
     let line = e.position().map(|p| p.line());
     let msg = match e.kind() {
-        csv::ErrorKind::UnequalLengths { expected_len, len, .. } => {
+        csv::ErrorKind::UnequalLengths {
+            expected_len, len, ..
+        } => {
             format!("expected {expected_len} fields, found {len}")
         }
         csv::ErrorKind::Io(err) => return Error::file(path, err.to_string()),
@@ -228,7 +228,10 @@ mod tests {
         let f = write("# made by hand\nt,x\n0,1\n# gap\n1,2\n2,3\n");
         let t = read_table(
             f.path(),
-            &[ColumnSpec::required(&["t_s", "t"]), ColumnSpec::required(&["box_x_m", "x"])],
+            &[
+                ColumnSpec::required(&["t_s", "t"]),
+                ColumnSpec::required(&["box_x_m", "x"]),
+            ],
         )
         .unwrap();
         assert_eq!(t.column(0), &[0.0, 1.0, 2.0]);
@@ -241,9 +244,15 @@ mod tests {
     #[test]
     fn text_in_number_names_line_and_column() {
         let f = write("t_s,force_n\n0,1\n1,abc\n");
-        let err = read_table(f.path(), &[ColumnSpec::required(&["t_s"]), ColumnSpec::required(&["force_n"])])
-            .unwrap_err()
-            .to_string();
+        let err = read_table(
+            f.path(),
+            &[
+                ColumnSpec::required(&["t_s"]),
+                ColumnSpec::required(&["force_n"]),
+            ],
+        )
+        .unwrap_err()
+        .to_string();
         assert!(err.contains(":3:"), "{err}");
         assert!(err.contains("force_n") && err.contains("abc"), "{err}");
     }

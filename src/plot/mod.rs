@@ -18,7 +18,12 @@ static INIT: Once = Once::new();
 pub fn init_fonts() {
     INIT.call_once(|| {
         for family in ["sans-serif", "serif", "monospace"] {
-            for style in [FontStyle::Normal, FontStyle::Bold, FontStyle::Italic, FontStyle::Oblique] {
+            for style in [
+                FontStyle::Normal,
+                FontStyle::Bold,
+                FontStyle::Italic,
+                FontStyle::Oblique,
+            ] {
                 // The font is valid TrueType, embedded at compile time.
                 let _ = plotters::style::register_font(family, style, FONT);
             }
@@ -41,7 +46,12 @@ pub trait Figure {
 }
 
 /// Draws `figure` into `path` (`.png` or `.svg`), `width_px` x `height_px`.
-pub fn save<F: Figure>(path: impl AsRef<Path>, width_px: u32, height_px: u32, figure: &F) -> Result<()> {
+pub fn save<F: Figure>(
+    path: impl AsRef<Path>,
+    width_px: u32,
+    height_px: u32,
+    figure: &F,
+) -> Result<()> {
     init_fonts();
     let path = path.as_ref();
     let ext = path
@@ -56,7 +66,8 @@ pub fn save<F: Figure>(path: impl AsRef<Path>, width_px: u32, height_px: u32, fi
         "png" => {
             let mut buf = vec![255u8; (width_px * height_px * 3) as usize];
             {
-                let root = BitMapBackend::with_buffer(&mut buf, (width_px, height_px)).into_drawing_area();
+                let root =
+                    BitMapBackend::with_buffer(&mut buf, (width_px, height_px)).into_drawing_area();
                 root.fill(&WHITE).map_err(|e| plot_err(de(e)))?;
                 figure.draw(&root).map_err(plot_err)?;
                 root.present().map_err(|e| plot_err(de(e)))?;
@@ -70,7 +81,8 @@ pub fn save<F: Figure>(path: impl AsRef<Path>, width_px: u32, height_px: u32, fi
         "svg" => {
             let mut text = String::new();
             {
-                let root = SVGBackend::with_string(&mut text, (width_px, height_px)).into_drawing_area();
+                let root =
+                    SVGBackend::with_string(&mut text, (width_px, height_px)).into_drawing_area();
                 root.fill(&WHITE).map_err(|e| plot_err(de(e)))?;
                 figure.draw(&root).map_err(plot_err)?;
                 root.present().map_err(|e| plot_err(de(e)))?;
@@ -121,7 +133,11 @@ pub fn padded_range(values: impl Iterator<Item = f64>) -> std::ops::Range<f64> {
     if !lo.is_finite() {
         return 0.0..1.0;
     }
-    let pad = if hi > lo { 0.05 * (hi - lo) } else { lo.abs().max(1.0) * 0.05 };
+    let pad = if hi > lo {
+        0.05 * (hi - lo)
+    } else {
+        lo.abs().max(1.0) * 0.05
+    };
     (lo - pad)..(hi + pad)
 }
 
@@ -149,7 +165,9 @@ impl Figure for LineChart {
                 .draw_series(LineSeries::new(pts.iter().copied(), c.stroke_width(2)))
                 .map_err(de)?
                 .label(name.clone())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
+                });
             if self.markers {
                 chart
                     .draw_series(pts.iter().map(|&p| Circle::new(p, 3, c.filled())))

@@ -1,1 +1,405 @@
-//! The event-driven simulator (under construction).
+//! The event-driven simulator of a granular damper (seed 000's model).
+//!
+//! Hard spheres in 3-D, no rotation, constant restitution (e_pp between beads,
+//! e_pw with the walls). A box of mass M moves along x on a linear spring k;
+//! its two end walls exchange momentum with the beads along x, its side walls
+//! are fixed and reflect the transverse velocity. Between events every bead
+//! flies freely (a parabola under the optional constant gravity) and the box
+//! moves in closed form (harmonic), so event times are exact roots:
+//! quadratics for bead-bead and bead-side-wall contacts, and the earliest root
+//! of a transcendental equation for the moving end walls, found by
+//! conservative advancement with a guaranteed bound (see [`roots`]).
+//!
+//! Energy lost in one binary collision (seed 000):
+//! dE = m1 m2 / (2 (m1 + m2)) (1 - e^2) (n . (v1 - v2))^2, split into
+//! bead-bead, end-wall and side-wall classes as in its Fig. 7.
+//!
+//! **Inelastic collapse.** A dense layer pressed against a wall (the
+//! "collected" phase) would suffer infinitely many collisions in finite time
+//! with constant e < 1. Remedy (McNamara & Young's): a collision whose
+//! normal approach speed is below `restitution.elastic_below_m_s` is elastic.
+//! The layer then chatters at about that speed; its kinetic energy, m v^2 / 2
+//! per bead, is ~1e-6 of the energies that matter, and the tests show the
+//! decay does not depend on the threshold over a decade.
+//!
+//! **Parameters.** The `bannerman2011` preset follows the seed's table:
+//! M / (N m) = 434 / (37 x 4.04) = 2.90 (DynamO's default set-up gives 2.93).
+//!
+//! ```no_run
+//! let exp = gdamp::config::preset("bannerman2011").unwrap();
+//! let run = gdamp::sim::simulate(&exp, &gdamp::sim::SimOptions::default()).unwrap();
+//! println!("{} events, {:?} s to lose 95 %", run.summary.events, run.summary.t_loss_95_s);
+//! ```
+
+pub mod engine;
+pub mod motion;
+mod output;
+pub mod packing;
+pub mod roots;
+pub mod scan;
+
+pub use output::write_run;
+
+use crate::config::Experiment;
+use crate::error::Result;
+use engine::{Engine, Params};
+use motion::BoxMotion;
+use serde::Serialize;
+
+/// What to record besides the trajectory and energies.
+#[derive(Debug, Clone, Default)]
+pub struct SimOptions {
+    /// Record every bead's position at every sample (`particles.csv`).
+    pub record_particles: bool,
+    /// Show a progress bar on stderr.
+    pub progress: bool,
+    /// Measure the largest overlap at every sample (O(N^2) per sample).
+    pub check_overlap: bool,
+}
+
+/// One sample of `trajectory.csv`.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct TrajectoryRow {
+    pub t_s: f64,
+    pub box_x_m: f64,
+    pub box_v_m_s: f64,
+    pub granulate_x_m: f64,
+    pub granulate_v_m_s: f64,
+}
+
+/// One sample of `energy.csv` (J). `granulate_j` is the beads' kinetic
+/// energy; `total_j` adds gravitational potential energy when there is gravity.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct EnergyRow {
+    pub t_s: f64,
+    pub box_j: f64,
+    pub spring_j: f64,
+    pub granulate_j: f64,
+    pub total_j: f64,
+    pub loss_pp_j: f64,
+    pub loss_end_walls_j: f64,
+    pub loss_side_walls_j: f64,
+}
+
+/// One bead at one sample of `particles.csv`.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct ParticleRow {
+    pub t_s: f64,
+    pub id: usize,
+    pub x_m: f64,
+    pub y_m: f64,
+    pub z_m: f64,
+}
+
+/// Sensor records of a driven (shaker) run.
+#[derive(Debug, Clone, Default)]
+pub struct ShakerRecord {
+    pub t_s: Vec<f64>,
+    /// Force the shaker applies to the enclosure: M_enc a + the beads'
+    /// wall impulses per sample interval (N).
+    pub force_n: Vec<f64>,
+    pub accel_m_s2: Vec<f64>,
+}
+
+/// The run's headline numbers (`--json`).
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    /// Collisions processed.
+    pub events: u64,
+    pub events_per_s: f64,
+    pub wall_s: f64,
+    /// Bookkeeping steps of the end-wall search (not collisions).
+    pub rechecks: u64,
+    pub pair_collisions: u64,
+    pub end_wall_collisions: u64,
+    pub side_wall_collisions: u64,
+    /// E(end) / E(0).
+    pub energy_fraction_final: f64,
+    pub t_loss_50_s: Option<f64>,
+    pub t_loss_90_s: Option<f64>,
+    pub t_loss_95_s: Option<f64>,
+    /// Largest bead-bead or bead-wall overlap seen at the samples (m);
+    /// measured only with `SimOptions::check_overlap`, else 0.
+    pub max_overlap_m: f64,
+}
+
+/// Everything a run produced.
+#[derive(Debug, Clone)]
+pub struct SimRun {
+    pub trajectory: Vec<TrajectoryRow>,
+    pub energy: Vec<EnergyRow>,
+    pub particles: Vec<ParticleRow>,
+    /// Total momentum along x of box and beads at each sample (kg m/s).
+    pub momentum_x: Vec<f64>,
+    /// Spring impulse -k \int x dt plus gravity impulse, from 0 to each sample (N s).
+    pub external_impulse_x: Vec<f64>,
+    pub shaker: Option<ShakerRecord>,
+    pub summary: Summary,
+    /// Cumulative losses at the `checkpoints` of a driven run (J).
+    pub checkpoint_losses: Vec<(f64, f64)>,
+}
+
+/// Runs the simulator for the experiment.
+pub fn simulate(exp: &Experiment, opts: &SimOptions) -> Result<SimRun> {
+    exp.validate()?;
+    let started = std::time::Instant::now();
+    let b = &exp.container;
+    let size = [b.length_m, b.width_m, b.height_m];
+    let pk = &exp.particles;
+    let rel = packing::arrange(
+        exp.initial.arrangement,
+        pk.n,
+        pk.diameter_m,
+        size,
+        exp.run.seed,
+    )?;
+    let (motion, x0) = match &exp.drive {
+        Some(d) => (
+            BoxMotion::Driven {
+                amplitude_m: d.amplitude_m,
+                omega_rad_s: 2.0 * std::f64::consts::PI * d.freq_hz,
+            },
+            0.0,
+        ),
+        None => (
+            BoxMotion::spring(
+                b.mass_kg,
+                exp.spring_k_n_m(),
+                exp.gravity_m_s2[0],
+                exp.initial.amplitude_m,
+            ),
+            exp.initial.amplitude_m,
+        ),
+    };
+    let positions: Vec<[f64; 3]> = rel.iter().map(|p| [p[0] + x0, p[1], p[2]]).collect();
+    let params = Params {
+        bead_mass_kg: pk.mass_kg,
+        diameter_m: pk.diameter_m,
+        half_m: [0.5 * size[0], 0.5 * size[1], 0.5 * size[2]],
+        e_pp: exp.restitution.e_pp,
+        e_pw: exp.restitution.e_pw,
+        elastic_below_m_s: exp.restitution.elastic_below_m_s,
+        gravity_m_s2: exp.gravity_m_s2,
+    };
+    let fs = exp.run.sample_hz;
+    let dt = 1.0 / fs;
+    let n_samples = (exp.run.duration_s * fs + 1e-9).floor() as usize + 1;
+    let bins = if exp.drive.is_some() { n_samples } else { 0 };
+    let mut engine = Engine::new(params, &positions, motion, bins, dt);
+
+    let checkpoints: Vec<f64> = match &exp.drive {
+        Some(d) => {
+            let period = 1.0 / d.freq_hz;
+            let n = (exp.run.duration_s / period).floor() as usize;
+            (0..=n).map(|k| k as f64 * period).collect()
+        }
+        None => Vec::new(),
+    };
+    let mut checkpoint_losses = Vec::with_capacity(checkpoints.len());
+    let mut next_cp = 0usize;
+
+    let bar = opts
+        .progress
+        .then(|| crate::progress::bar(n_samples as u64, "simulating"));
+    let mut out = Recorder::new(exp, opts, n_samples);
+    for k in 0..n_samples {
+        let ts = k as f64 * dt;
+        while next_cp < checkpoints.len() && checkpoints[next_cp] <= ts {
+            while engine.step(checkpoints[next_cp]) {}
+            checkpoint_losses.push((checkpoints[next_cp], engine.losses.total_j()));
+            next_cp += 1;
+        }
+        while engine.step(ts) {}
+        out.sample(&engine, ts);
+        if let Some(bar) = &bar {
+            if k % 256 == 0 {
+                bar.set_position(k as u64);
+            }
+        }
+    }
+    if let Some(bar) = bar {
+        bar.finish_and_clear();
+    }
+    let wall_s = started.elapsed().as_secs_f64();
+    Ok(out.finish(&engine, exp, wall_s, checkpoint_losses))
+}
+
+/// Collects the samples of a run.
+struct Recorder {
+    record_particles: bool,
+    box_mass_kg: f64,
+    k_n_m: f64,
+    trajectory: Vec<TrajectoryRow>,
+    energy: Vec<EnergyRow>,
+    particles: Vec<ParticleRow>,
+    momentum_x: Vec<f64>,
+    external_impulse_x: Vec<f64>,
+    shaker: Option<(ShakerRecord, f64)>,
+    check_overlap: bool,
+    max_overlap_m: f64,
+}
+
+impl Recorder {
+    fn new(exp: &Experiment, opts: &SimOptions, n: usize) -> Self {
+        let driven = exp.drive.as_ref();
+        Recorder {
+            record_particles: opts.record_particles,
+            box_mass_kg: driven
+                .map(|d| d.enclosure_mass_kg)
+                .unwrap_or(exp.container.mass_kg),
+            k_n_m: if driven.is_some() {
+                0.0
+            } else {
+                exp.spring_k_n_m()
+            },
+            trajectory: Vec::with_capacity(n),
+            energy: Vec::with_capacity(n),
+            particles: Vec::new(),
+            momentum_x: Vec::with_capacity(n),
+            external_impulse_x: Vec::with_capacity(n),
+            shaker: driven.map(|d| (ShakerRecord::default(), d.enclosure_mass_kg)),
+            check_overlap: opts.check_overlap,
+            max_overlap_m: 0.0,
+        }
+    }
+
+    fn sample(&mut self, e: &Engine, t: f64) {
+        let p = e.params();
+        let m = p.bead_mass_kg;
+        let g = p.gravity_m_s2;
+        let bs = e.motion.at(t);
+        let n = e.n();
+        let (mut sx, mut sv, mut ke, mut pe_g, mut px) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        let states: Vec<_> = e.beads_at(t).collect();
+        for (id, s) in states.iter().enumerate() {
+            sx += s.r_m[0];
+            sv += s.v_m_s[0];
+            px += m * s.v_m_s[0];
+            ke += 0.5 * m * (s.v_m_s[0].powi(2) + s.v_m_s[1].powi(2) + s.v_m_s[2].powi(2));
+            pe_g -= m * (g[0] * s.r_m[0] + g[1] * s.r_m[1] + g[2] * s.r_m[2]);
+            if self.record_particles {
+                self.particles.push(ParticleRow {
+                    t_s: t,
+                    id,
+                    x_m: s.r_m[0],
+                    y_m: s.r_m[1],
+                    z_m: s.r_m[2],
+                });
+            }
+        }
+        if self.check_overlap {
+            self.max_overlap_m = self.max_overlap_m.max(overlap(&states, bs.x_m, p));
+        }
+        let nf = n.max(1) as f64;
+        self.trajectory.push(TrajectoryRow {
+            t_s: t,
+            box_x_m: bs.x_m,
+            box_v_m_s: bs.v_m_s,
+            granulate_x_m: if n > 0 { sx / nf } else { bs.x_m },
+            granulate_v_m_s: if n > 0 { sv / nf } else { bs.v_m_s },
+        });
+        let big_m = self.box_mass_kg;
+        let box_j = 0.5 * big_m * bs.v_m_s * bs.v_m_s;
+        let spring_j = 0.5 * self.k_n_m * bs.x_m * bs.x_m;
+        pe_g -= big_m * g[0] * bs.x_m;
+        let l = e.losses;
+        self.energy.push(EnergyRow {
+            t_s: t,
+            box_j,
+            spring_j,
+            granulate_j: ke,
+            total_j: box_j + spring_j + ke + pe_g,
+            loss_pp_j: l.pp_j,
+            loss_end_walls_j: l.end_walls_j,
+            loss_side_walls_j: l.side_walls_j,
+        });
+        self.momentum_x.push(px + big_m * bs.v_m_s);
+        let m_tot = big_m + m * n as f64;
+        self.external_impulse_x
+            .push(e.motion.spring_impulse(t) + m_tot * g[0] * t);
+        if let Some((rec, m_enc)) = &mut self.shaker {
+            rec.t_s.push(t);
+            rec.accel_m_s2.push(bs.a_m_s2);
+            rec.force_n.push(*m_enc * bs.a_m_s2);
+        }
+    }
+
+    fn finish(
+        mut self,
+        e: &Engine,
+        exp: &Experiment,
+        wall_s: f64,
+        checkpoint_losses: Vec<(f64, f64)>,
+    ) -> SimRun {
+        let shaker = self.shaker.take().map(|(mut rec, _)| {
+            let dt = 1.0 / exp.run.sample_hz;
+            for (f, j) in rec.force_n.iter_mut().zip(&e.wall_impulse_bins) {
+                *f += j / dt;
+            }
+            rec
+        });
+        let e0 = self.energy.first().map(|r| r.total_j).unwrap_or(0.0);
+        let t_loss = |frac: f64| -> Option<f64> {
+            if shaker.is_some() || e0 <= 0.0 {
+                return None;
+            }
+            let target = e0 * (1.0 - frac);
+            let rows = &self.energy;
+            for w in rows.windows(2) {
+                if w[1].total_j <= target {
+                    let (a, b) = (w[0], w[1]);
+                    let s = if a.total_j > b.total_j {
+                        ((a.total_j - target) / (a.total_j - b.total_j)).clamp(0.0, 1.0)
+                    } else {
+                        1.0
+                    };
+                    return Some(a.t_s + s * (b.t_s - a.t_s));
+                }
+            }
+            None
+        };
+        let final_e = self.energy.last().map(|r| r.total_j).unwrap_or(0.0);
+        let c = e.counts;
+        let summary = Summary {
+            events: c.collisions(),
+            events_per_s: c.collisions() as f64 / wall_s.max(1e-12),
+            wall_s,
+            rechecks: c.recheck,
+            pair_collisions: c.pair,
+            end_wall_collisions: c.end_wall,
+            side_wall_collisions: c.side_wall,
+            energy_fraction_final: if e0 > 0.0 { final_e / e0 } else { f64::NAN },
+            t_loss_50_s: t_loss(0.5),
+            t_loss_90_s: t_loss(0.9),
+            t_loss_95_s: t_loss(0.95),
+            max_overlap_m: self.max_overlap_m,
+        };
+        SimRun {
+            trajectory: self.trajectory,
+            energy: self.energy,
+            particles: self.particles,
+            momentum_x: self.momentum_x,
+            external_impulse_x: self.external_impulse_x,
+            shaker,
+            summary,
+            checkpoint_losses,
+        }
+    }
+}
+
+/// Largest overlap between beads, or of a bead through a wall (m; 0 if none).
+fn overlap(states: &[engine::BeadState], box_x_m: f64, p: &Params) -> f64 {
+    let r = 0.5 * p.diameter_m;
+    let mut worst: f64 = 0.0;
+    for (i, s) in states.iter().enumerate() {
+        let rel = [s.r_m[0] - box_x_m, s.r_m[1], s.r_m[2]];
+        for a in 0..3 {
+            worst = worst.max(rel[a].abs() - (p.half_m[a] - r));
+        }
+        for q in &states[i + 1..] {
+            let d2 = (0..3).map(|a| (s.r_m[a] - q.r_m[a]).powi(2)).sum::<f64>();
+            worst = worst.max(p.diameter_m - d2.sqrt());
+        }
+    }
+    worst.max(0.0)
+}

@@ -1,0 +1,521 @@
+//! The event loop: beads in free flight (parabolic under gravity), the box in
+//! closed-form motion, and a calendar of the next collisions.
+//!
+//! Calendar: every bead owns one *pair-or-side-wall* event in a binary heap,
+//! validated lazily by per-bead version counters (a bead's version changes
+//! whenever its velocity does), and one *end-wall* prediction in a flat array,
+//! which is recomputed for every bead whenever the box's motion changes (each
+//! bead-end-wall collision kicks the box). An end-wall prediction is either a
+//! contact time or a guaranteed lower bound ("not before"), at which the search
+//! resumes; no contact is ever missed.
+
+use super::motion::{BoxMotion, BoxState};
+use super::roots::{earliest_wall_root_from, pair_time, rising_root, WallHit};
+
+/// Steps of the end-wall search for a bead whose own motion changed.
+const FULL_STEPS: usize = 8;
+use std::cmp::Ordering;
+use std::collections::BinaryHeap;
+
+/// Fixed physical parameters of a run.
+#[derive(Debug, Clone)]
+pub struct Params {
+    pub bead_mass_kg: f64,
+    pub diameter_m: f64,
+    /// Inner half-sizes of the box (x, y, z), m.
+    pub half_m: [f64; 3],
+    pub e_pp: f64,
+    pub e_pw: f64,
+    /// Collisions with a normal approach speed below this are elastic (m/s).
+    pub elastic_below_m_s: f64,
+    pub gravity_m_s2: [f64; 3],
+}
+
+/// Cumulative collision losses by class (J), as in seed 000 Fig. 7.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Losses {
+    pub pp_j: f64,
+    pub end_walls_j: f64,
+    pub side_walls_j: f64,
+}
+
+impl Losses {
+    pub fn total_j(&self) -> f64 {
+        self.pp_j + self.end_walls_j + self.side_walls_j
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Bead {
+    r: [f64; 3],
+    v: [f64; 3],
+    t: f64,
+    ver: u32,
+}
+
+const SIDE_WALL: u32 = u32::MAX - 8;
+
+#[derive(Debug, Clone, Copy)]
+struct Ev {
+    t: f64,
+    owner: u32,
+    /// A bead index, or SIDE_WALL + (axis - 1) * 2 + (1 if the + wall).
+    partner: u32,
+    ver_owner: u32,
+    ver_partner: u32,
+}
+
+impl PartialEq for Ev {
+    fn eq(&self, o: &Self) -> bool {
+        self.cmp(o) == Ordering::Equal
+    }
+}
+impl Eq for Ev {}
+impl PartialOrd for Ev {
+    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
+        Some(self.cmp(o))
+    }
+}
+impl Ord for Ev {
+    // Reversed: BinaryHeap is a max-heap, we want the earliest event; ties
+    // broken by indices so the order is deterministic.
+    fn cmp(&self, o: &Self) -> Ordering {
+        o.t.total_cmp(&self.t)
+            .then_with(|| o.owner.cmp(&self.owner))
+            .then_with(|| o.partner.cmp(&self.partner))
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum EndKind {
+    Plus,
+    Minus,
+    Recheck,
+}
+
+/// Counts of processed events by kind.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct EventCounts {
+    pub pair: u64,
+    pub side_wall: u64,
+    pub end_wall: u64,
+    pub recheck: u64,
+}
+
+impl EventCounts {
+    /// Collisions (rechecks are bookkeeping, not collisions).
+    pub fn collisions(&self) -> u64 {
+        self.pair + self.side_wall + self.end_wall
+    }
+}
+
+/// The simulation state.
+pub struct Engine {
+    p: Params,
+    beads: Vec<Bead>,
+    pub(crate) motion: BoxMotion,
+    heap: BinaryHeap<Ev>,
+    end_t: Vec<f64>,
+    end_kind: Vec<EndKind>,
+    horizon_s: f64,
+    /// Current time (s).
+    pub t_s: f64,
+    pub counts: EventCounts,
+    pub losses: Losses,
+    /// Impulse delivered to the beads by the end walls along x, per output
+    /// bin (N s): bin k collects contacts in [(k - 1/2) dt, (k + 1/2) dt).
+    pub wall_impulse_bins: Vec<f64>,
+    bin_dt_s: f64,
+}
+
+/// The state of one bead at some time.
+#[derive(Debug, Clone, Copy)]
+pub struct BeadState {
+    pub r_m: [f64; 3],
+    pub v_m_s: [f64; 3],
+}
+
+impl Engine {
+    /// Sets up beads at `positions` (lab frame) at rest, at t = 0.
+    pub fn new(
+        p: Params,
+        positions: &[[f64; 3]],
+        motion: BoxMotion,
+        bins: usize,
+        bin_dt_s: f64,
+    ) -> Self {
+        let beads = positions
+            .iter()
+            .map(|&r| Bead {
+                r,
+                v: [0.0; 3],
+                t: 0.0,
+                ver: 0,
+            })
+            .collect::<Vec<_>>();
+        let n = beads.len();
+        let horizon_s = motion.period_s() / 8.0;
+        let mut e = Engine {
+            p,
+            beads,
+            motion,
+            heap: BinaryHeap::with_capacity(4 * n + 16),
+            end_t: vec![f64::INFINITY; n],
+            end_kind: vec![EndKind::Recheck; n],
+            horizon_s,
+            t_s: 0.0,
+            counts: EventCounts::default(),
+            losses: Losses::default(),
+            wall_impulse_bins: vec![0.0; bins],
+            bin_dt_s,
+        };
+        for i in 0..n {
+            e.predict_pair_side(i);
+            e.predict_end(i);
+        }
+        e
+    }
+
+    /// Number of beads.
+    pub fn n(&self) -> usize {
+        self.beads.len()
+    }
+
+    /// Bead `i` extrapolated to time `t` (no state change).
+    #[inline]
+    pub fn bead_at(&self, i: usize, t: f64) -> BeadState {
+        let b = &self.beads[i];
+        let dt = t - b.t;
+        let g = self.p.gravity_m_s2;
+        let mut r = [0.0; 3];
+        let mut v = [0.0; 3];
+        for a in 0..3 {
+            r[a] = b.r[a] + dt * (b.v[a] + 0.5 * g[a] * dt);
+            v[a] = b.v[a] + g[a] * dt;
+        }
+        BeadState { r_m: r, v_m_s: v }
+    }
+
+    /// Moves bead `i`'s reference to time `t`.
+    #[inline]
+    fn advance(&mut self, i: usize, t: f64) {
+        let s = self.bead_at(i, t);
+        let b = &mut self.beads[i];
+        b.r = s.r_m;
+        b.v = s.v_m_s;
+        b.t = t;
+    }
+
+    /// Time of the next event, without processing it.
+    pub fn next_event_time(&mut self) -> f64 {
+        let t_heap = self.peek_valid().map(|e| e.t).unwrap_or(f64::INFINITY);
+        let t_end = self.end_t.iter().copied().fold(f64::INFINITY, f64::min);
+        t_heap.min(t_end)
+    }
+
+    /// Pops stale heap entries until the top is valid; re-predicts owners
+    /// whose partner changed.
+    fn peek_valid(&mut self) -> Option<Ev> {
+        while let Some(&ev) = self.heap.peek() {
+            let owner = ev.owner as usize;
+            if self.beads[owner].ver != ev.ver_owner {
+                self.heap.pop();
+                continue;
+            }
+            if ev.partner < SIDE_WALL && self.beads[ev.partner as usize].ver != ev.ver_partner {
+                self.heap.pop();
+                self.predict_pair_side(owner);
+                continue;
+            }
+            return Some(ev);
+        }
+        None
+    }
+
+    /// Processes the next event if it happens at or before `t_limit`;
+    /// returns false (and does nothing) otherwise.
+    pub fn step(&mut self, t_limit: f64) -> bool {
+        let heap_ev = self.peek_valid();
+        let t_heap = heap_ev.map(|e| e.t).unwrap_or(f64::INFINITY);
+        let (i_end, t_end) =
+            self.end_t
+                .iter()
+                .enumerate()
+                .fold((usize::MAX, f64::INFINITY), |acc, (i, &t)| {
+                    if t < acc.1 {
+                        (i, t)
+                    } else {
+                        acc
+                    }
+                });
+        let t = t_heap.min(t_end);
+        if !(t <= t_limit) {
+            return false;
+        }
+        self.t_s = t;
+        if t_end < t_heap {
+            match self.end_kind[i_end] {
+                EndKind::Recheck => {
+                    self.counts.recheck += 1;
+                    let bs = self.motion.at(t);
+                    self.predict_end_from(i_end, t, bs, FULL_STEPS);
+                }
+                kind => self.end_wall_collision(i_end, kind == EndKind::Plus, t),
+            }
+        } else {
+            let ev = heap_ev.expect("heap event exists");
+            self.heap.pop();
+            let i = ev.owner as usize;
+            if ev.partner < SIDE_WALL {
+                self.pair_collision(i, ev.partner as usize, t);
+            } else {
+                let code = ev.partner - SIDE_WALL;
+                self.side_wall_collision(i, 1 + (code / 2) as usize, code % 2 == 1, t);
+            }
+        }
+        true
+    }
+
+    #[inline]
+    fn restitution(&self, e: f64, w: f64) -> f64 {
+        if w < self.p.elastic_below_m_s {
+            1.0
+        } else {
+            e
+        }
+    }
+
+    fn pair_collision(&mut self, i: usize, j: usize, t: f64) {
+        self.advance(i, t);
+        self.advance(j, t);
+        let (bi, bj) = (self.beads[i], self.beads[j]);
+        let d = [bj.r[0] - bi.r[0], bj.r[1] - bi.r[1], bj.r[2] - bi.r[2]];
+        let dist = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+        let n = [d[0] / dist, d[1] / dist, d[2] / dist];
+        let w =
+            (bi.v[0] - bj.v[0]) * n[0] + (bi.v[1] - bj.v[1]) * n[1] + (bi.v[2] - bj.v[2]) * n[2];
+        if w > 0.0 {
+            let e = self.restitution(self.p.e_pp, w);
+            // Equal masses: each bead's normal velocity changes by (1+e) w / 2.
+            let dv = 0.5 * (1.0 + e) * w;
+            for a in 0..3 {
+                self.beads[i].v[a] -= dv * n[a];
+                self.beads[j].v[a] += dv * n[a];
+            }
+            self.losses.pp_j += 0.25 * self.p.bead_mass_kg * (1.0 - e * e) * w * w;
+        }
+        self.beads[i].ver = self.beads[i].ver.wrapping_add(1);
+        self.beads[j].ver = self.beads[j].ver.wrapping_add(1);
+        self.counts.pair += 1;
+        for k in [i, j] {
+            self.predict_pair_side(k);
+            self.predict_end(k);
+        }
+    }
+
+    fn side_wall_collision(&mut self, i: usize, axis: usize, plus: bool, t: f64) {
+        self.advance(i, t);
+        let v = self.beads[i].v[axis];
+        let w = if plus { v } else { -v };
+        if w > 0.0 {
+            let e = self.restitution(self.p.e_pw, w);
+            self.beads[i].v[axis] = -e * v;
+            self.losses.side_walls_j += 0.5 * self.p.bead_mass_kg * (1.0 - e * e) * w * w;
+        }
+        self.beads[i].ver = self.beads[i].ver.wrapping_add(1);
+        self.counts.side_wall += 1;
+        self.predict_pair_side(i);
+        self.predict_end(i);
+    }
+
+    fn end_wall_collision(&mut self, i: usize, plus: bool, t: f64) {
+        self.advance(i, t);
+        let bs = self.motion.at(t);
+        let u = self.beads[i].v[0];
+        let w = if plus { u - bs.v_m_s } else { bs.v_m_s - u };
+        let m = self.p.bead_mass_kg;
+        self.counts.end_wall += 1;
+        if w <= 0.0 {
+            self.predict_end_from(i, t, bs, FULL_STEPS);
+            return;
+        }
+        let e = self.restitution(self.p.e_pw, w);
+        // Reduced mass; an infinitely heavy (driven) box gives mu = m.
+        let (mu, box_mass) = match self.motion.mass_kg() {
+            Some(big_m) => (m * big_m / (m + big_m), Some(big_m)),
+            None => (m, None),
+        };
+        let sign = if plus { -1.0 } else { 1.0 };
+        let impulse = sign * (1.0 + e) * mu * w; // on the bead, along x
+        self.beads[i].v[0] += impulse / m;
+        self.beads[i].ver = self.beads[i].ver.wrapping_add(1);
+        self.losses.end_walls_j += 0.5 * mu * (1.0 - e * e) * w * w;
+        if !self.wall_impulse_bins.is_empty() {
+            let k = (t / self.bin_dt_s).round() as usize;
+            if let Some(b) = self.wall_impulse_bins.get_mut(k) {
+                *b += impulse;
+            }
+        }
+        self.predict_pair_side(i);
+        match box_mass {
+            Some(big_m) => {
+                self.motion.kick(t, -impulse / big_m);
+                let bs = self.motion.at(t);
+                for k in 0..self.beads.len() {
+                    let steps = if k == i { FULL_STEPS } else { 1 };
+                    self.predict_end_from(k, t, bs, steps);
+                }
+            }
+            None => {
+                let bs = self.motion.at(t);
+                self.predict_end_from(i, t, bs, FULL_STEPS)
+            }
+        }
+    }
+
+    /// Predicts bead `i`'s next pair or side-wall event from its own time.
+    fn predict_pair_side(&mut self, i: usize) {
+        let t0 = self.t_s;
+        let bi = self.bead_at(i, t0);
+        let sigma = self.p.diameter_m;
+        let mut best = f64::INFINITY;
+        let mut partner = u32::MAX;
+        for j in 0..self.beads.len() {
+            if j == i {
+                continue;
+            }
+            let bj = self.bead_at(j, t0);
+            let dr = [
+                bj.r_m[0] - bi.r_m[0],
+                bj.r_m[1] - bi.r_m[1],
+                bj.r_m[2] - bi.r_m[2],
+            ];
+            let dv = [
+                bj.v_m_s[0] - bi.v_m_s[0],
+                bj.v_m_s[1] - bi.v_m_s[1],
+                bj.v_m_s[2] - bi.v_m_s[2],
+            ];
+            if let Some(tau) = pair_time(dr, dv, sigma) {
+                if tau < best {
+                    best = tau;
+                    partner = j as u32;
+                }
+            }
+        }
+        let r = 0.5 * sigma;
+        for axis in 1..3 {
+            let lim = self.p.half_m[axis] - r;
+            let g = self.p.gravity_m_s2[axis];
+            let (y, v) = (bi.r_m[axis], bi.v_m_s[axis]);
+            for (plus, c, vv, gg) in [(true, y - lim, v, g), (false, -y - lim, -v, -g)] {
+                if let Some(tau) = rising_root(c, vv, gg) {
+                    if tau < best {
+                        best = tau;
+                        partner = SIDE_WALL + ((axis as u32 - 1) * 2) + plus as u32;
+                    }
+                }
+            }
+        }
+        if best.is_finite() {
+            let ver_partner = if partner < SIDE_WALL {
+                self.beads[partner as usize].ver
+            } else {
+                0
+            };
+            self.heap.push(Ev {
+                t: t0 + best,
+                owner: i as u32,
+                partner,
+                ver_owner: self.beads[i].ver,
+                ver_partner,
+            });
+        }
+    }
+
+    fn predict_end(&mut self, i: usize) {
+        let bs = self.motion.at(self.t_s);
+        self.predict_end_from(i, self.t_s, bs, FULL_STEPS);
+    }
+
+    /// Predicts bead `i`'s next end-wall contact from time `t0`, where the box
+    /// is in state `bs0`, taking at most `steps` steps of the search. The first
+    /// step needs no trigonometry, so re-predicting every bead after a kick
+    /// with one step is cheap; the search resumes at a recheck if needed.
+    fn predict_end_from(&mut self, i: usize, t0: f64, bs0: BoxState, steps: usize) {
+        let h = self.p.half_m[0] - 0.5 * self.p.diameter_m;
+        let gx = self.p.gravity_m_s2[0];
+        let a_max = self.motion.accel_bound();
+        let t_max = t0 + self.horizon_s;
+        let b = self.beads[i];
+        let motion = &self.motion;
+        let bead = |t: f64| {
+            let dt = t - b.t;
+            (b.r[0] + dt * (b.v[0] + 0.5 * gx * dt), b.v[0] + gx * dt)
+        };
+        let rel = |t: f64| {
+            let (x, u) = bead(t);
+            let bs = motion.at(t);
+            (x - bs.x_m, u - bs.v_m_s)
+        };
+        let (x0, u0) = bead(t0);
+        let (d0, w0) = (x0 - bs0.x_m, u0 - bs0.v_m_s);
+        let plus = earliest_wall_root_from(
+            |t| {
+                let (d, w) = rel(t);
+                (d - h, w)
+            },
+            (d0 - h, w0),
+            t0,
+            t_max,
+            gx + a_max,
+            steps,
+        );
+        let minus = earliest_wall_root_from(
+            |t| {
+                let (d, w) = rel(t);
+                (-d - h, -w)
+            },
+            (-d0 - h, -w0),
+            t0,
+            t_max,
+            -gx + a_max,
+            steps,
+        );
+        let (t, kind) = match (plus, minus) {
+            (WallHit::At(a), WallHit::At(b)) => {
+                if a <= b {
+                    (a, EndKind::Plus)
+                } else {
+                    (b, EndKind::Minus)
+                }
+            }
+            (WallHit::At(a), WallHit::NotBefore(b)) => {
+                if a <= b {
+                    (a, EndKind::Plus)
+                } else {
+                    (b, EndKind::Recheck)
+                }
+            }
+            (WallHit::NotBefore(a), WallHit::At(b)) => {
+                if b <= a {
+                    (b, EndKind::Minus)
+                } else {
+                    (a, EndKind::Recheck)
+                }
+            }
+            (WallHit::NotBefore(a), WallHit::NotBefore(b)) => (a.min(b), EndKind::Recheck),
+        };
+        self.end_t[i] = t;
+        self.end_kind[i] = kind;
+    }
+
+    /// Sum over beads of a function of each bead's state at time `t`.
+    pub fn beads_at(&self, t: f64) -> impl Iterator<Item = BeadState> + '_ {
+        (0..self.beads.len()).map(move |i| self.bead_at(i, t))
+    }
+
+    /// The fixed parameters.
+    pub fn params(&self) -> &Params {
+        &self.p
+    }
+}

@@ -1,0 +1,222 @@
+//! Scans over box length (seed 000 Fig. 8): the time to dissipate 95 % of
+//! the initial energy against L, each length averaged over an ensemble of
+//! initial arrangements, run in parallel with rayon.
+
+use super::{simulate, SimOptions};
+use crate::config::Experiment;
+use crate::error::{Error, Result};
+use rayon::prelude::*;
+use serde::Serialize;
+use std::path::Path;
+
+/// How to run a scan.
+#[derive(Debug, Clone)]
+pub struct ScanOptions {
+    /// Runs per point (seeds seed, seed+1, ...).
+    pub ensemble: usize,
+    pub progress: bool,
+}
+
+/// One box length of a scan.
+#[derive(Debug, Clone, Serialize)]
+pub struct ScanPoint {
+    pub box_length_m: f64,
+    /// Mean over the ensemble members that reached 95 % (s).
+    pub t_loss_95_s: Option<f64>,
+    /// Standard deviation over members (s).
+    pub t_loss_95_std_s: Option<f64>,
+    /// Members that reached 95 % within the run's duration.
+    pub reached: usize,
+    pub members: usize,
+    pub t_loss_90_s: Option<f64>,
+    pub events: u64,
+}
+
+/// The whole scan.
+#[derive(Debug, Clone, Serialize)]
+pub struct ScanResult {
+    pub points: Vec<ScanPoint>,
+    /// Length with the shortest mean 95 % time (m).
+    pub best_box_length_m: Option<f64>,
+    pub duration_s: f64,
+}
+
+/// Parses `FROM:TO:STEP` into the values FROM, FROM+STEP, ... <= TO.
+pub fn parse_range(spec: &str) -> Result<Vec<f64>> {
+    let parts: Vec<&str> = spec.split(':').collect();
+    let bad = || {
+        Error::param(
+            "scan",
+            format!("expected FROM:TO:STEP with numbers, got `{spec}`"),
+        )
+    };
+    if parts.len() != 3 {
+        return Err(bad());
+    }
+    let v: Vec<f64> = parts
+        .iter()
+        .map(|p| p.trim().parse::<f64>().map_err(|_| bad()))
+        .collect::<Result<_>>()?;
+    let (from, to, step) = (v[0], v[1], v[2]);
+    if !(step > 0.0 && to >= from && from.is_finite() && to.is_finite()) {
+        return Err(Error::param(
+            "scan",
+            format!("need STEP > 0 and TO >= FROM, got `{spec}`"),
+        ));
+    }
+    let n = ((to - from) / step + 1e-9).floor() as usize + 1;
+    if n > 10_000 {
+        return Err(Error::param("scan", format!("{n} points is too many")));
+    }
+    Ok((0..n).map(|i| from + i as f64 * step).collect())
+}
+
+/// Runs the scan. Results do not depend on the number of threads: each run
+/// is seeded by its own index.
+pub fn scan_box_length(
+    exp: &Experiment,
+    lengths_m: &[f64],
+    opts: &ScanOptions,
+) -> Result<ScanResult> {
+    let members = opts.ensemble.max(1);
+    let jobs: Vec<(usize, usize)> = (0..lengths_m.len())
+        .flat_map(|i| (0..members).map(move |k| (i, k)))
+        .collect();
+    let bar = opts
+        .progress
+        .then(|| crate::progress::bar(jobs.len() as u64, "scan"));
+    let runs: Vec<Result<(usize, Option<f64>, Option<f64>, u64)>> = jobs
+        .par_iter()
+        .map(|&(i, k)| {
+            let mut e = exp.clone();
+            e.container.length_m = lengths_m[i];
+            e.run.seed = exp.run.seed.wrapping_add(k as u64);
+            let r = simulate(&e, &SimOptions::default())?;
+            if let Some(b) = &bar {
+                b.inc(1);
+            }
+            Ok((
+                i,
+                r.summary.t_loss_95_s,
+                r.summary.t_loss_90_s,
+                r.summary.events,
+            ))
+        })
+        .collect();
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    let mut points: Vec<ScanPoint> = lengths_m
+        .iter()
+        .map(|&l| ScanPoint {
+            box_length_m: l,
+            t_loss_95_s: None,
+            t_loss_95_std_s: None,
+            reached: 0,
+            members,
+            t_loss_90_s: None,
+            events: 0,
+        })
+        .collect();
+    let mut t95: Vec<Vec<f64>> = vec![Vec::new(); lengths_m.len()];
+    let mut t90: Vec<Vec<f64>> = vec![Vec::new(); lengths_m.len()];
+    for r in runs {
+        let (i, a, b, ev) = r?;
+        if let Some(a) = a {
+            t95[i].push(a);
+        }
+        if let Some(b) = b {
+            t90[i].push(b);
+        }
+        points[i].events += ev;
+    }
+    for (i, p) in points.iter_mut().enumerate() {
+        p.reached = t95[i].len();
+        if p.reached == members {
+            let (m, s) = mean_std(&t95[i]);
+            p.t_loss_95_s = Some(m);
+            p.t_loss_95_std_s = Some(s);
+        }
+        if t90[i].len() == members {
+            p.t_loss_90_s = Some(mean_std(&t90[i]).0);
+        }
+    }
+    let best = points
+        .iter()
+        .filter_map(|p| p.t_loss_95_s.map(|t| (p.box_length_m, t)))
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(l, _)| l);
+    Ok(ScanResult {
+        points,
+        best_box_length_m: best,
+        duration_s: exp.run.duration_s,
+    })
+}
+
+fn mean_std(v: &[f64]) -> (f64, f64) {
+    let n = v.len() as f64;
+    let m = v.iter().sum::<f64>() / n;
+    let var = if v.len() > 1 {
+        v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0)
+    } else {
+        0.0
+    };
+    (m, var.sqrt())
+}
+
+impl ScanResult {
+    /// A plain-text table.
+    pub fn table(&self) -> String {
+        let mut s = String::from("box_length_m  t_loss_95_s  std_s   reached\n");
+        for p in &self.points {
+            let t = p
+                .t_loss_95_s
+                .map(|t| format!("{t:>10.3}"))
+                .unwrap_or_else(|| "         -".into());
+            let sd = p
+                .t_loss_95_std_s
+                .map(|t| format!("{t:>7.3}"))
+                .unwrap_or_else(|| "      -".into());
+            s.push_str(&format!(
+                "{:>12.4}  {t}  {sd}   {}/{}\n",
+                p.box_length_m, p.reached, p.members
+            ));
+        }
+        if let Some(b) = self.best_box_length_m {
+            s.push_str(&format!("fastest dissipation at L = {b:.4} m\n"));
+        }
+        s
+    }
+}
+
+/// Writes `scan.csv` and `scan.png` into `dir`.
+pub fn write_scan(result: &ScanResult, dir: &Path) -> Result<()> {
+    crate::io::create_dir(dir)?;
+    let rows = result.points.iter().map(|p| {
+        [
+            p.box_length_m,
+            p.t_loss_95_s.unwrap_or(f64::NAN),
+            p.t_loss_95_std_s.unwrap_or(f64::NAN),
+            p.reached as f64,
+            p.members as f64,
+        ]
+    });
+    super::output::write_csv(
+        &dir.join("scan.csv"),
+        "box_length_m,t_loss_95_s,t_loss_95_std_s,reached,members",
+        rows,
+    )?;
+    let pts: Vec<(f64, f64)> = result
+        .points
+        .iter()
+        .filter_map(|p| p.t_loss_95_s.map(|t| (p.box_length_m * 1000.0, t)))
+        .collect();
+    let chart = crate::plot::LineChart {
+        title: "Time to dissipate 95 % of the energy".into(),
+        x_label: "box length L (mm)".into(),
+        y_label: "t95 (s)".into(),
+        series: vec![("ensemble mean".into(), 0, pts)],
+        markers: true,
+    };
+    crate::plot::save(dir.join("scan.png"), 800, 500, &chart)
+}
