@@ -91,6 +91,14 @@ pub struct DriveConfig {
     /// Mass of the enclosure, which adds M_enc a to the measured force (kg).
     #[serde(default)]
     pub enclosure_mass_kg: f64,
+    /// Time before the sensors start recording (s); the recording starts at
+    /// the first whole drive period after it, so the transient is left out.
+    #[serde(default = "default_transient")]
+    pub transient_s: f64,
+}
+
+fn default_transient() -> f64 {
+    2.0
 }
 
 /// The beads: all alike.
@@ -211,12 +219,13 @@ impl Default for CameraConfig {
 }
 
 /// Names of the built-in presets.
-pub const PRESETS: &[&str] = &["bannerman2011"];
+pub const PRESETS: &[&str] = &["bannerman2011", "sack2013"];
 
 /// The built-in preset `name`.
 pub fn preset(name: &str) -> Result<Experiment> {
     match name {
         "bannerman2011" => Ok(bannerman2011()),
+        "sack2013" => Ok(sack2013()),
         _ => Err(Error::param(
             "preset",
             format!(
@@ -260,6 +269,53 @@ fn bannerman2011() -> Experiment {
             arrangement: Arrangement::Collected,
         },
         run: RunConfig::default(),
+        camera: CameraConfig::default(),
+    }
+}
+
+/// Seed 004 (after Sack et al. 2013): the microgravity shaker damper, a
+/// 100 x 50 x 50 mm box driven along its length at 4 Hz, 473 steel beads of
+/// 4 mm (7800 kg/m^3), no gravity. The beads start collected on one end wall.
+fn sack2013() -> Experiment {
+    let d = 0.004;
+    let m = 7800.0 * std::f64::consts::PI / 6.0 * d * d * d;
+    Experiment {
+        name: "sack2013".into(),
+        description:
+            "Seed 004: Sack et al. microgravity shaker damper, 473 steel beads of 4 mm, 4 Hz".into(),
+        container: BoxConfig {
+            length_m: 0.100,
+            width_m: 0.050,
+            height_m: 0.050,
+            mass_kg: 0.5,
+        },
+        spring: SpringConfig::default(),
+        drive: Some(DriveConfig {
+            freq_hz: 4.0,
+            amplitude_m: 0.03,
+            enclosure_mass_kg: 0.0,
+            transient_s: default_transient(),
+        }),
+        particles: ParticleConfig {
+            n: 473,
+            diameter_m: d,
+            mass_kg: m,
+        },
+        restitution: RestitutionConfig {
+            e_pp: 0.75,
+            e_pw: 0.76,
+            elastic_below_m_s: default_collapse_speed(),
+        },
+        gravity_m_s2: [0.0; 3],
+        initial: InitialConfig {
+            amplitude_m: 0.0,
+            arrangement: Arrangement::Collected,
+        },
+        run: RunConfig {
+            duration_s: 7.0,
+            sample_hz: 40_000.0,
+            seed: 1,
+        },
         camera: CameraConfig::default(),
     }
 }
@@ -462,6 +518,24 @@ impl Experiment {
                     return Err(Error::param(
                         "drive.amplitude_m",
                         format!("must be >= 0, got {}", d.amplitude_m),
+                    ));
+                }
+                if !(d.transient_s.is_finite() && d.transient_s >= 0.0) {
+                    return Err(Error::param(
+                        "drive.transient_s",
+                        format!("must be >= 0, got {}", d.transient_s),
+                    ));
+                }
+                let period = 1.0 / d.freq_hz;
+                let start = (d.transient_s / period).ceil() * period;
+                if self.run.duration_s < start + 2.0 * period {
+                    return Err(Error::param(
+                        "run.duration_s",
+                        format!(
+                            "a driven run needs at least two drive periods after the transient: {} s < {} s",
+                            self.run.duration_s,
+                            start + 2.0 * period
+                        ),
                     ));
                 }
                 if !(d.enclosure_mass_kg.is_finite() && d.enclosure_mass_kg >= 0.0) {

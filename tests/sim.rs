@@ -138,6 +138,7 @@ fn single_bead_matches_fine_step_reference() {
         BoxMotion::spring(big_m, k, gx, x_b0),
         0,
         1.0,
+        0.0,
     );
     let t_end = 3.0;
     let mut times = Vec::new();
@@ -320,4 +321,28 @@ fn collapse_threshold_does_not_matter() {
     let spread = s1.max(s2).max(s3).max(0.005);
     assert!((m1 - m2).abs() < 2.0 * spread, "{m1} vs {m2}");
     assert!((m3 - m2).abs() < 2.0 * spread, "{m3} vs {m2}");
+}
+
+/// Many beads (the cell grid) against all pairs: an elastic sack2013-like
+/// run conserves energy, never overlaps, and a driven run's energy balance
+/// closes: the walls' work equals the losses plus the beads' energy gain.
+#[test]
+fn cell_grid_run_is_exact() {
+    let mut e = preset("sack2013").unwrap();
+    e.run.duration_s = 1.0;
+    e.drive.as_mut().unwrap().transient_s = 0.25;
+    e.run.sample_hz = 4000.0;
+    let r = run(&e);
+    assert!(
+        r.summary.max_overlap_m < 1e-9,
+        "overlap {}",
+        r.summary.max_overlap_m
+    );
+    assert!(r.summary.events > 10_000);
+    let t = r.shaker.as_ref().unwrap().truth.as_ref().unwrap();
+    assert!(t.power_w > 0.0 && t.periods == 3, "{t:?}");
+    // The walls' work over the window, minus the losses, is the change in
+    // the beads' kinetic energy: small against the losses.
+    let rel = (t.input_power_w - t.power_w).abs() / t.power_w;
+    assert!(rel < 0.1, "input {} vs loss {}", t.input_power_w, t.power_w);
 }

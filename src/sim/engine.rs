@@ -9,6 +9,7 @@
 //! contact time or a guaranteed lower bound ("not before"), at which the search
 //! resumes; no contact is ever missed.
 
+use super::cells::{Grid, MinTree};
 use super::motion::{BoxMotion, BoxState};
 use super::roots::{earliest_wall_root_from, pair_time, rising_root, WallHit};
 
@@ -53,7 +54,12 @@ struct Bead {
     ver: u32,
 }
 
-const SIDE_WALL: u32 = u32::MAX - 8;
+const SIDE_WALL: u32 = u32::MAX - 16;
+/// Cell transits: TRANSIT + axis * 2 + (1 if towards +); `ver_partner` holds the cell.
+const TRANSIT: u32 = SIDE_WALL + 4;
+
+/// Above this many beads, pair searches use a cell grid.
+pub const CELLS_ABOVE: usize = 48;
 
 #[derive(Debug, Clone, Copy)]
 struct Ev {
@@ -100,6 +106,8 @@ pub struct EventCounts {
     pub side_wall: u64,
     pub end_wall: u64,
     pub recheck: u64,
+    /// Cell-grid transits (bookkeeping).
+    pub transit: u64,
 }
 
 impl EventCounts {
@@ -115,7 +123,7 @@ pub struct Engine {
     beads: Vec<Bead>,
     pub(crate) motion: BoxMotion,
     heap: BinaryHeap<Ev>,
-    end_t: Vec<f64>,
+    end_t: MinTree,
     end_kind: Vec<EndKind>,
     horizon_s: f64,
     /// Current time (s).
@@ -126,6 +134,10 @@ pub struct Engine {
     /// bin (N s): bin k collects contacts in [(k - 1/2) dt, (k + 1/2) dt).
     pub wall_impulse_bins: Vec<f64>,
     bin_dt_s: f64,
+    bin_t0_s: f64,
+    grid: Option<Grid>,
+    /// Work done by the end walls on the beads, sum of J V_wall (J).
+    pub wall_work_j: f64,
 }
 
 /// The state of one bead at some time.
@@ -137,12 +149,15 @@ pub struct BeadState {
 
 impl Engine {
     /// Sets up beads at `positions` (lab frame) at rest, at t = 0.
+    /// `bins` impulse bins of width `bin_dt_s` are centred on
+    /// `bin_t0_s + k bin_dt_s` (none when `bins` is 0).
     pub fn new(
         p: Params,
         positions: &[[f64; 3]],
         motion: BoxMotion,
         bins: usize,
         bin_dt_s: f64,
+        bin_t0_s: f64,
     ) -> Self {
         let beads = positions
             .iter()
@@ -155,12 +170,27 @@ impl Engine {
             .collect::<Vec<_>>();
         let n = beads.len();
         let horizon_s = motion.period_s() / 8.0;
+        let grid = (n > CELLS_ABOVE).then(|| {
+            // The box's reach: its amplitude now plus half its length; beads
+            // beyond stay in the edge cells, which is still correct.
+            let st = motion.at(0.0);
+            let reach = motion.accel_bound()
+                / (2.0 * std::f64::consts::PI / motion.period_s()).powi(2)
+                + st.x_m.abs()
+                + p.half_m[0];
+            Grid::new(
+                [-reach, -p.half_m[1], -p.half_m[2]],
+                [reach, p.half_m[1], p.half_m[2]],
+                p.diameter_m * (1.0 + 1e-9),
+                positions,
+            )
+        });
         let mut e = Engine {
             p,
             beads,
             motion,
             heap: BinaryHeap::with_capacity(4 * n + 16),
-            end_t: vec![f64::INFINITY; n],
+            end_t: MinTree::new(n),
             end_kind: vec![EndKind::Recheck; n],
             horizon_s,
             t_s: 0.0,
@@ -168,6 +198,9 @@ impl Engine {
             losses: Losses::default(),
             wall_impulse_bins: vec![0.0; bins],
             bin_dt_s,
+            bin_t0_s,
+            grid,
+            wall_work_j: 0.0,
         };
         for i in 0..n {
             e.predict_pair_side(i);
@@ -209,7 +242,7 @@ impl Engine {
     /// Time of the next event, without processing it.
     pub fn next_event_time(&mut self) -> f64 {
         let t_heap = self.peek_valid().map(|e| e.t).unwrap_or(f64::INFINITY);
-        let t_end = self.end_t.iter().copied().fold(f64::INFINITY, f64::min);
+        let t_end = self.end_t.min().1;
         t_heap.min(t_end)
     }
 
@@ -227,6 +260,12 @@ impl Engine {
                 self.predict_pair_side(owner);
                 continue;
             }
+            if ev.partner >= TRANSIT
+                && self.grid.as_ref().map(|g| g.cell_index(owner)) != Some(ev.ver_partner)
+            {
+                self.heap.pop();
+                continue;
+            }
             return Some(ev);
         }
         None
@@ -237,17 +276,7 @@ impl Engine {
     pub fn step(&mut self, t_limit: f64) -> bool {
         let heap_ev = self.peek_valid();
         let t_heap = heap_ev.map(|e| e.t).unwrap_or(f64::INFINITY);
-        let (i_end, t_end) =
-            self.end_t
-                .iter()
-                .enumerate()
-                .fold((usize::MAX, f64::INFINITY), |acc, (i, &t)| {
-                    if t < acc.1 {
-                        (i, t)
-                    } else {
-                        acc
-                    }
-                });
+        let (i_end, t_end) = self.end_t.min();
         let t = t_heap.min(t_end);
         if !(t <= t_limit) {
             return false;
@@ -258,7 +287,7 @@ impl Engine {
                 EndKind::Recheck => {
                     self.counts.recheck += 1;
                     let bs = self.motion.at(t);
-                    self.predict_end_from(i_end, t, bs, FULL_STEPS);
+                    self.predict_end_from(i_end, t, bs, FULL_STEPS, true);
                 }
                 kind => self.end_wall_collision(i_end, kind == EndKind::Plus, t),
             }
@@ -268,6 +297,13 @@ impl Engine {
             let i = ev.owner as usize;
             if ev.partner < SIDE_WALL {
                 self.pair_collision(i, ev.partner as usize, t);
+            } else if ev.partner >= TRANSIT {
+                let code = ev.partner - TRANSIT;
+                self.counts.transit += 1;
+                if let Some(g) = &mut self.grid {
+                    g.shift(i, (code / 2) as usize, if code % 2 == 1 { 1 } else { -1 });
+                }
+                self.predict_pair_side(i);
             } else {
                 let code = ev.partner - SIDE_WALL;
                 self.side_wall_collision(i, 1 + (code / 2) as usize, code % 2 == 1, t);
@@ -336,7 +372,7 @@ impl Engine {
         let m = self.p.bead_mass_kg;
         self.counts.end_wall += 1;
         if w <= 0.0 {
-            self.predict_end_from(i, t, bs, FULL_STEPS);
+            self.predict_end_from(i, t, bs, FULL_STEPS, true);
             return;
         }
         let e = self.restitution(self.p.e_pw, w);
@@ -350,10 +386,13 @@ impl Engine {
         self.beads[i].v[0] += impulse / m;
         self.beads[i].ver = self.beads[i].ver.wrapping_add(1);
         self.losses.end_walls_j += 0.5 * mu * (1.0 - e * e) * w * w;
+        self.wall_work_j += impulse * bs.v_m_s;
         if !self.wall_impulse_bins.is_empty() {
-            let k = (t / self.bin_dt_s).round() as usize;
-            if let Some(b) = self.wall_impulse_bins.get_mut(k) {
-                *b += impulse;
+            let k = ((t - self.bin_t0_s) / self.bin_dt_s).round();
+            if k >= 0.0 {
+                if let Some(b) = self.wall_impulse_bins.get_mut(k as usize) {
+                    *b += impulse;
+                }
             }
         }
         self.predict_pair_side(i);
@@ -363,12 +402,13 @@ impl Engine {
                 let bs = self.motion.at(t);
                 for k in 0..self.beads.len() {
                     let steps = if k == i { FULL_STEPS } else { 1 };
-                    self.predict_end_from(k, t, bs, steps);
+                    self.predict_end_from(k, t, bs, steps, false);
                 }
+                self.end_t.rebuild();
             }
             None => {
                 let bs = self.motion.at(t);
-                self.predict_end_from(i, t, bs, FULL_STEPS)
+                self.predict_end_from(i, t, bs, FULL_STEPS, true)
             }
         }
     }
@@ -380,9 +420,9 @@ impl Engine {
         let sigma = self.p.diameter_m;
         let mut best = f64::INFINITY;
         let mut partner = u32::MAX;
-        for j in 0..self.beads.len() {
+        let mut consider = |j: usize| {
             if j == i {
-                continue;
+                return;
             }
             let bj = self.bead_at(j, t0);
             let dr = [
@@ -400,6 +440,21 @@ impl Engine {
                     best = tau;
                     partner = j as u32;
                 }
+            }
+        };
+        match &self.grid {
+            Some(g) => g.for_neighbours(i, &mut consider),
+            None => (0..self.beads.len()).for_each(&mut consider),
+        }
+        if let Some(g) = &self.grid {
+            if let Some((tau, axis, dir)) = g.transit(i, bi.r_m, bi.v_m_s, self.p.gravity_m_s2) {
+                self.heap.push(Ev {
+                    t: t0 + tau,
+                    owner: i as u32,
+                    partner: TRANSIT + axis as u32 * 2 + (dir > 0) as u32,
+                    ver_owner: self.beads[i].ver,
+                    ver_partner: g.cell_index(i),
+                });
             }
         }
         let r = 0.5 * sigma;
@@ -434,14 +489,14 @@ impl Engine {
 
     fn predict_end(&mut self, i: usize) {
         let bs = self.motion.at(self.t_s);
-        self.predict_end_from(i, self.t_s, bs, FULL_STEPS);
+        self.predict_end_from(i, self.t_s, bs, FULL_STEPS, true);
     }
 
     /// Predicts bead `i`'s next end-wall contact from time `t0`, where the box
     /// is in state `bs0`, taking at most `steps` steps of the search. The first
     /// step needs no trigonometry, so re-predicting every bead after a kick
     /// with one step is cheap; the search resumes at a recheck if needed.
-    fn predict_end_from(&mut self, i: usize, t0: f64, bs0: BoxState, steps: usize) {
+    fn predict_end_from(&mut self, i: usize, t0: f64, bs0: BoxState, steps: usize, update: bool) {
         let h = self.p.half_m[0] - 0.5 * self.p.diameter_m;
         let gx = self.p.gravity_m_s2[0];
         let a_max = self.motion.accel_bound();
@@ -505,7 +560,11 @@ impl Engine {
             }
             (WallHit::NotBefore(a), WallHit::NotBefore(b)) => (a.min(b), EndKind::Recheck),
         };
-        self.end_t[i] = t;
+        if update {
+            self.end_t.set(i, t);
+        } else {
+            self.end_t.set_lazy(i, t);
+        }
         self.end_kind[i] = kind;
     }
 

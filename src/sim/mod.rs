@@ -31,6 +31,7 @@
 //! println!("{} events, {:?} s to lose 95 %", run.summary.events, run.summary.t_loss_95_s);
 //! ```
 
+mod cells;
 pub mod engine;
 pub mod motion;
 mod output;
@@ -99,6 +100,8 @@ pub struct ShakerRecord {
     /// wall impulses per sample interval (N).
     pub force_n: Vec<f64>,
     pub accel_m_s2: Vec<f64>,
+    /// The exact dissipated power over the recorded whole periods.
+    pub truth: Option<ShakerTruth>,
 }
 
 /// The run's headline numbers (`--json`).
@@ -135,8 +138,6 @@ pub struct SimRun {
     pub external_impulse_x: Vec<f64>,
     pub shaker: Option<ShakerRecord>,
     pub summary: Summary,
-    /// Cumulative losses at the `checkpoints` of a driven run (J).
-    pub checkpoint_losses: Vec<(f64, f64)>,
 }
 
 /// Runs the simulator for the experiment.
@@ -182,19 +183,29 @@ pub fn simulate(exp: &Experiment, opts: &SimOptions) -> Result<SimRun> {
         gravity_m_s2: exp.gravity_m_s2,
     };
     let fs = exp.run.sample_hz;
-    let dt = 1.0 / fs;
-    let n_samples = (exp.run.duration_s * fs + 1e-9).floor() as usize + 1;
-    let bins = if exp.drive.is_some() { n_samples } else { 0 };
-    let mut engine = Engine::new(params, &positions, motion, bins, dt);
-
-    let checkpoints: Vec<f64> = match &exp.drive {
-        Some(d) => {
-            let period = 1.0 / d.freq_hz;
-            let n = (exp.run.duration_s / period).floor() as usize;
-            (0..=n).map(|k| k as f64 * period).collect()
-        }
-        None => Vec::new(),
+    // Trajectory and energies: at the sample rate for a free decay; at most
+    // 1 kHz for a driven run, whose sensor records take the full rate.
+    let decimate = if exp.drive.is_some() {
+        (fs / 1000.0).ceil().max(1.0)
+    } else {
+        1.0
     };
+    let dt = decimate / fs;
+    let n_samples = (exp.run.duration_s / dt + 1e-9).floor() as usize + 1;
+    let window = exp
+        .drive
+        .as_ref()
+        .map(|d| RecordWindow::new(d, exp.run.duration_s, fs));
+    let (bins, bin_t0) = window
+        .as_ref()
+        .map(|w| (w.samples, w.t_start_s))
+        .unwrap_or((0, 0.0));
+    let mut engine = Engine::new(params, &positions, motion, bins, 1.0 / fs, bin_t0);
+
+    let checkpoints: Vec<f64> = window
+        .as_ref()
+        .map(|w| vec![w.t_start_s, w.t_end_s])
+        .unwrap_or_default();
     let mut checkpoint_losses = Vec::with_capacity(checkpoints.len());
     let mut next_cp = 0usize;
 
@@ -206,7 +217,11 @@ pub fn simulate(exp: &Experiment, opts: &SimOptions) -> Result<SimRun> {
         let ts = k as f64 * dt;
         while next_cp < checkpoints.len() && checkpoints[next_cp] <= ts {
             while engine.step(checkpoints[next_cp]) {}
-            checkpoint_losses.push((checkpoints[next_cp], engine.losses.total_j()));
+            checkpoint_losses.push((
+                checkpoints[next_cp],
+                engine.losses.total_j(),
+                engine.wall_work_j,
+            ));
             next_cp += 1;
         }
         while engine.step(ts) {}
@@ -217,11 +232,119 @@ pub fn simulate(exp: &Experiment, opts: &SimOptions) -> Result<SimRun> {
             }
         }
     }
+    while next_cp < checkpoints.len() {
+        while engine.step(checkpoints[next_cp]) {}
+        checkpoint_losses.push((
+            checkpoints[next_cp],
+            engine.losses.total_j(),
+            engine.wall_work_j,
+        ));
+        next_cp += 1;
+    }
     if let Some(bar) = bar {
         bar.finish_and_clear();
     }
+    let shaker = match (&exp.drive, &window) {
+        (Some(d), Some(w)) => Some(shaker_record(&engine, d, w, fs, &checkpoint_losses, exp)),
+        _ => None,
+    };
     let wall_s = started.elapsed().as_secs_f64();
-    Ok(out.finish(&engine, exp, wall_s, checkpoint_losses))
+    Ok(out.finish(&engine, wall_s, shaker))
+}
+
+/// The span a driven run's sensors record: whole drive periods after the
+/// transient.
+#[derive(Debug, Clone)]
+struct RecordWindow {
+    t_start_s: f64,
+    t_end_s: f64,
+    periods: usize,
+    samples: usize,
+}
+
+impl RecordWindow {
+    fn new(d: &crate::config::DriveConfig, duration_s: f64, fs: f64) -> Self {
+        let period = 1.0 / d.freq_hz;
+        let first = (d.transient_s / period - 1e-9).ceil();
+        let t_start_s = first * period;
+        let periods = ((duration_s - t_start_s) / period + 1e-9).floor().max(0.0) as usize;
+        let t_end_s = t_start_s + periods as f64 * period;
+        let samples = ((duration_s - t_start_s) * fs + 1e-9).floor() as usize + 1;
+        RecordWindow {
+            t_start_s,
+            t_end_s,
+            periods,
+            samples,
+        }
+    }
+}
+
+/// Exact ground truth of a driven run over its whole recorded periods.
+#[derive(Debug, Clone, Serialize)]
+pub struct ShakerTruth {
+    /// Collision losses per unit time over the window (W).
+    pub power_w: f64,
+    /// Work done by the walls on the beads per unit time (W); differs from
+    /// `power_w` by the change of the beads' kinetic energy over the window.
+    pub input_power_w: f64,
+    pub energy_per_cycle_j: f64,
+    pub t_start_s: f64,
+    pub t_end_s: f64,
+    pub periods: usize,
+    pub drive_hz: f64,
+    pub amplitude_m: f64,
+    /// Gamma = X w^2 / g.
+    pub gamma: f64,
+    /// E / E_max with E_max = 4 m_p X^2 w^2, m_p the total bead mass.
+    pub efficiency: f64,
+    pub particle_mass_kg: f64,
+}
+
+fn shaker_record(
+    engine: &Engine,
+    d: &crate::config::DriveConfig,
+    w: &RecordWindow,
+    fs: f64,
+    cps: &[(f64, f64, f64)],
+    exp: &Experiment,
+) -> ShakerRecord {
+    let dt = 1.0 / fs;
+    let mut rec = ShakerRecord::default();
+    rec.t_s.reserve(w.samples);
+    for (k, j) in engine.wall_impulse_bins.iter().enumerate() {
+        let t = w.t_start_s + k as f64 * dt;
+        let a = engine.motion.at(t).a_m_s2;
+        rec.t_s.push(t);
+        rec.accel_m_s2.push(a);
+        rec.force_n.push(d.enclosure_mass_kg * a + j / dt);
+    }
+    let span = w.t_end_s - w.t_start_s;
+    let (loss, work) = match cps {
+        [(_, l0, w0), (_, l1, w1)] if span > 0.0 => ((l1 - l0) / span, (w1 - w0) / span),
+        _ => (f64::NAN, f64::NAN),
+    };
+    let omega = 2.0 * std::f64::consts::PI * d.freq_hz;
+    let m_p = exp.particles.mass_kg * exp.particles.n as f64;
+    let e_cycle = loss / d.freq_hz;
+    let e_max = 4.0 * m_p * d.amplitude_m.powi(2) * omega * omega;
+    rec.truth = Some(ShakerTruth {
+        power_w: loss,
+        input_power_w: work,
+        energy_per_cycle_j: e_cycle,
+        t_start_s: w.t_start_s,
+        t_end_s: w.t_end_s,
+        periods: w.periods,
+        drive_hz: d.freq_hz,
+        amplitude_m: d.amplitude_m,
+        gamma: d.amplitude_m * omega * omega / 9.81,
+        efficiency: if e_max > 0.0 {
+            e_cycle / e_max
+        } else {
+            f64::NAN
+        },
+        particle_mass_kg: m_p,
+    });
+    rec
 }
 
 /// Collects the samples of a run.
@@ -234,7 +357,6 @@ struct Recorder {
     particles: Vec<ParticleRow>,
     momentum_x: Vec<f64>,
     external_impulse_x: Vec<f64>,
-    shaker: Option<(ShakerRecord, f64)>,
     check_overlap: bool,
     max_overlap_m: f64,
 }
@@ -257,7 +379,6 @@ impl Recorder {
             particles: Vec::new(),
             momentum_x: Vec::with_capacity(n),
             external_impulse_x: Vec::with_capacity(n),
-            shaker: driven.map(|d| (ShakerRecord::default(), d.enclosure_mass_kg)),
             check_overlap: opts.check_overlap,
             max_overlap_m: 0.0,
         }
@@ -317,27 +438,9 @@ impl Recorder {
         let m_tot = big_m + m * n as f64;
         self.external_impulse_x
             .push(e.motion.spring_impulse(t) + m_tot * g[0] * t);
-        if let Some((rec, m_enc)) = &mut self.shaker {
-            rec.t_s.push(t);
-            rec.accel_m_s2.push(bs.a_m_s2);
-            rec.force_n.push(*m_enc * bs.a_m_s2);
-        }
     }
 
-    fn finish(
-        mut self,
-        e: &Engine,
-        exp: &Experiment,
-        wall_s: f64,
-        checkpoint_losses: Vec<(f64, f64)>,
-    ) -> SimRun {
-        let shaker = self.shaker.take().map(|(mut rec, _)| {
-            let dt = 1.0 / exp.run.sample_hz;
-            for (f, j) in rec.force_n.iter_mut().zip(&e.wall_impulse_bins) {
-                *f += j / dt;
-            }
-            rec
-        });
+    fn finish(self, e: &Engine, wall_s: f64, shaker: Option<ShakerRecord>) -> SimRun {
         let e0 = self.energy.first().map(|r| r.total_j).unwrap_or(0.0);
         let t_loss = |frac: f64| -> Option<f64> {
             if shaker.is_some() || e0 <= 0.0 {
@@ -382,7 +485,6 @@ impl Recorder {
             external_impulse_x: self.external_impulse_x,
             shaker,
             summary,
-            checkpoint_losses,
         }
     }
 }

@@ -73,6 +73,9 @@ pub fn write_run(run: &SimRun, exp: &Experiment, dir: &Path) -> Result<()> {
             "t_s,accel_m_s2",
             s.t_s.iter().zip(&s.accel_m_s2).map(|(&t, &a)| [t, a]),
         )?;
+        if let Some(truth) = &s.truth {
+            write_json(dir.join("truth.json"), truth)?;
+        }
     }
     write_json(
         dir.join("run.json"),
