@@ -153,6 +153,10 @@ pub struct InitialConfig {
     /// Initial arrangement of the beads.
     #[serde(default)]
     pub arrangement: Arrangement,
+    /// Optional CSV of bead centres relative to the box centre
+    /// (`x_m,y_m,z_m`, one row per bead), used instead of `arrangement`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub positions_csv: Option<std::path::PathBuf>,
 }
 
 /// Run length, output sampling and random seed.
@@ -267,6 +271,7 @@ fn bannerman2011() -> Experiment {
         initial: InitialConfig {
             amplitude_m: 0.1075,
             arrangement: Arrangement::Collected,
+            positions_csv: None,
         },
         run: RunConfig::default(),
         camera: CameraConfig::default(),
@@ -310,6 +315,7 @@ fn sack2013() -> Experiment {
         initial: InitialConfig {
             amplitude_m: 0.0,
             arrangement: Arrangement::Collected,
+            positions_csv: None,
         },
         run: RunConfig {
             duration_s: 7.0,
@@ -341,6 +347,7 @@ pub struct Overrides {
     pub sample_hz: Option<f64>,
     pub seed: Option<u64>,
     pub initial: Option<Arrangement>,
+    pub positions_csv: Option<std::path::PathBuf>,
     pub drive_hz: Option<f64>,
     pub enclosure_mass_kg: Option<f64>,
 }
@@ -365,10 +372,11 @@ impl Experiment {
             match e.span() {
                 Some(span) => {
                     let line = text[..span.start.min(text.len())].matches('\n').count() as u64 + 1;
+                    let shown = text.lines().nth(line as usize - 1).unwrap_or("").trim();
                     Error::Parse {
                         path: "<experiment>".into(),
                         line,
-                        msg,
+                        msg: format!("{msg} in `{shown}`"),
                     }
                 }
                 None => Error::invalid(msg),
@@ -413,6 +421,9 @@ impl Experiment {
         set!(self.run.sample_hz, o.sample_hz);
         set!(self.run.seed, o.seed);
         set!(self.initial.arrangement, o.initial);
+        if let Some(p) = &o.positions_csv {
+            self.initial.positions_csv = Some(p.clone());
+        }
         match &mut self.drive {
             Some(d) => {
                 set!(d.amplitude_m, o.amplitude_m);

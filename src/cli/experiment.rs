@@ -19,25 +19,55 @@ pub struct ExperimentArgs {
     #[arg(long, value_name = "NAME", help_heading = "Experiment")]
     pub preset: Option<String>,
     /// Inner box length along x, between the end walls (m).
-    #[arg(long, value_name = "M", help_heading = "Experiment overrides")]
+    #[arg(
+        long,
+        allow_negative_numbers = true,
+        value_name = "M",
+        help_heading = "Experiment overrides"
+    )]
     pub box_length_m: Option<f64>,
     /// Inner box width along y (m).
-    #[arg(long, value_name = "M", help_heading = "Experiment overrides")]
+    #[arg(
+        long,
+        allow_negative_numbers = true,
+        value_name = "M",
+        help_heading = "Experiment overrides"
+    )]
     pub box_width_m: Option<f64>,
     /// Inner box height along z (m).
-    #[arg(long, value_name = "M", help_heading = "Experiment overrides")]
+    #[arg(
+        long,
+        allow_negative_numbers = true,
+        value_name = "M",
+        help_heading = "Experiment overrides"
+    )]
     pub box_height_m: Option<f64>,
     /// Box mass (kg).
-    #[arg(long, value_name = "KG", help_heading = "Experiment overrides")]
+    #[arg(
+        long,
+        allow_negative_numbers = true,
+        value_name = "KG",
+        help_heading = "Experiment overrides"
+    )]
     pub box_mass_kg: Option<f64>,
     /// Number of beads.
     #[arg(long, value_name = "N", help_heading = "Experiment overrides")]
     pub n_particles: Option<usize>,
     /// Bead diameter (m).
-    #[arg(long, value_name = "M", help_heading = "Experiment overrides")]
+    #[arg(
+        long,
+        allow_negative_numbers = true,
+        value_name = "M",
+        help_heading = "Experiment overrides"
+    )]
     pub particle_diameter_m: Option<f64>,
     /// Mass of one bead (kg).
-    #[arg(long, value_name = "KG", help_heading = "Experiment overrides")]
+    #[arg(
+        long,
+        allow_negative_numbers = true,
+        value_name = "KG",
+        help_heading = "Experiment overrides"
+    )]
     pub particle_mass_kg: Option<f64>,
     /// Unloaded spring frequency sqrt(k/M)/2pi (Hz).
     #[arg(
@@ -48,25 +78,55 @@ pub struct ExperimentArgs {
     )]
     pub unloaded_hz: Option<f64>,
     /// Spring constant (N/m).
-    #[arg(long, value_name = "N_PER_M", help_heading = "Experiment overrides")]
+    #[arg(
+        long,
+        allow_negative_numbers = true,
+        value_name = "N_PER_M",
+        help_heading = "Experiment overrides"
+    )]
     pub spring_k_n_m: Option<f64>,
     /// Bead-bead coefficient of restitution.
-    #[arg(long, value_name = "E", help_heading = "Experiment overrides")]
+    #[arg(
+        long,
+        allow_negative_numbers = true,
+        value_name = "E",
+        help_heading = "Experiment overrides"
+    )]
     pub e_pp: Option<f64>,
     /// Bead-wall coefficient of restitution.
-    #[arg(long, value_name = "E", help_heading = "Experiment overrides")]
+    #[arg(
+        long,
+        allow_negative_numbers = true,
+        value_name = "E",
+        help_heading = "Experiment overrides"
+    )]
     pub e_pw: Option<f64>,
     /// Collisions slower than this (normal speed) are elastic: the inelastic-collapse remedy (m/s).
-    #[arg(long, value_name = "M_PER_S", help_heading = "Experiment overrides")]
+    #[arg(
+        long,
+        allow_negative_numbers = true,
+        value_name = "M_PER_S",
+        help_heading = "Experiment overrides"
+    )]
     pub elastic_below_m_s: Option<f64>,
     /// Release amplitude Delta0 (free decay), or drive amplitude X (shaker) (m).
-    #[arg(long, value_name = "M", help_heading = "Experiment overrides")]
+    #[arg(
+        long,
+        allow_negative_numbers = true,
+        value_name = "M",
+        help_heading = "Experiment overrides"
+    )]
     pub amplitude_m: Option<f64>,
     /// Gravity vector, m/s^2, as X,Y,Z (x along the box axis).
     #[arg(long, value_name = "X,Y,Z", value_parser = parse_vec3, allow_hyphen_values = true, help_heading = "Experiment overrides")]
     pub gravity_m_s2: Option<[f64; 3]>,
     /// Simulated time (s).
-    #[arg(long, value_name = "S", help_heading = "Experiment overrides")]
+    #[arg(
+        long,
+        allow_negative_numbers = true,
+        value_name = "S",
+        help_heading = "Experiment overrides"
+    )]
     pub duration_s: Option<f64>,
     /// Random seed of the initial bead arrangement.
     #[arg(long, value_name = "N", help_heading = "Experiment overrides")]
@@ -74,6 +134,9 @@ pub struct ExperimentArgs {
     /// Initial arrangement of the beads.
     #[arg(long, value_enum, help_heading = "Experiment overrides")]
     pub initial: Option<Arrangement>,
+    /// CSV of initial bead centres relative to the box centre (x_m,y_m,z_m).
+    #[arg(long, value_name = "FILE", help_heading = "Experiment overrides")]
+    pub initial_positions: Option<PathBuf>,
 }
 
 fn parse_vec3(s: &str) -> Result<[f64; 3], String> {
@@ -117,6 +180,7 @@ impl ExperimentArgs {
             duration_s: self.duration_s,
             seed: self.seed,
             initial: self.initial,
+            positions_csv: self.initial_positions.clone(),
             ..Default::default()
         }
     }

@@ -147,13 +147,16 @@ pub fn simulate(exp: &Experiment, opts: &SimOptions) -> Result<SimRun> {
     let b = &exp.container;
     let size = [b.length_m, b.width_m, b.height_m];
     let pk = &exp.particles;
-    let rel = packing::arrange(
-        exp.initial.arrangement,
-        pk.n,
-        pk.diameter_m,
-        size,
-        exp.run.seed,
-    )?;
+    let rel = match &exp.initial.positions_csv {
+        Some(path) => packing::read_positions(path, pk.n, pk.diameter_m, size)?,
+        None => packing::arrange(
+            exp.initial.arrangement,
+            pk.n,
+            pk.diameter_m,
+            size,
+            exp.run.seed,
+        )?,
+    };
     let (motion, x0) = match &exp.drive {
         Some(d) => (
             BoxMotion::Driven {

@@ -86,6 +86,66 @@ pub fn arrange(
     Ok(placed)
 }
 
+/// Reads bead centres (relative to the box centre) from a CSV with columns
+/// `x_m,y_m,z_m`, and checks them: the count, overlaps and walls. Errors
+/// name the file and the line of the offending bead.
+pub fn read_positions(
+    path: &std::path::Path,
+    n: usize,
+    diameter_m: f64,
+    size_m: [f64; 3],
+) -> Result<Vec<[f64; 3]>> {
+    use crate::io::{read_table, ColumnSpec};
+    let t = read_table(
+        path,
+        &[
+            ColumnSpec::required(&["x_m"]),
+            ColumnSpec::required(&["y_m"]),
+            ColumnSpec::required(&["z_m"]),
+        ],
+    )?;
+    if t.len() != n {
+        return Err(Error::file(
+            path,
+            format!("expected {n} beads (particles.n), found {} rows", t.len()),
+        ));
+    }
+    let pos: Vec<[f64; 3]> = (0..n)
+        .map(|i| [t.column(0)[i], t.column(1)[i], t.column(2)[i]])
+        .collect();
+    let r = 0.5 * diameter_m;
+    for (i, p) in pos.iter().enumerate() {
+        for a in 0..3 {
+            if p[a].abs() > 0.5 * size_m[a] - r + 1e-12 {
+                return Err(Error::parse(
+                    path,
+                    t.line_of(i),
+                    format!(
+                        "bead pierces a wall: |{}| > {} m along axis {a}",
+                        p[a],
+                        0.5 * size_m[a] - r
+                    ),
+                ));
+            }
+        }
+        for (j, q) in pos.iter().enumerate().take(i) {
+            let d = ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt();
+            if d < diameter_m - 1e-12 {
+                return Err(Error::parse(
+                    path,
+                    t.line_of(i),
+                    format!(
+                        "overlapping initial beads: this bead overlaps the one on line {} by {:.3e} m",
+                        t.line_of(j),
+                        diameter_m - d
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(pos)
+}
+
 /// Checks that no two beads overlap and none pierces a wall; names the first
 /// offending bead. Used for user-given positions and in tests.
 pub fn check_no_overlap(
