@@ -28,6 +28,9 @@ pub struct Cmd {
     /// Runs per box length in a scan (different seeds), averaged.
     #[arg(long, value_name = "N", default_value_t = 4)]
     pub ensemble: usize,
+    /// Draw the run (displacements and energies) into FILE.png or FILE.svg.
+    #[arg(long, value_name = "FILE")]
+    pub plot: Option<PathBuf>,
     /// Measure the largest bead overlap at every sample (slower; reported as max_overlap_m).
     #[arg(long)]
     pub check_overlap: bool,
@@ -72,6 +75,10 @@ pub fn run(args: Cmd) -> anyhow::Result<()> {
     )?;
     if let Some(out) = &args.out {
         sim::write_run(&run, &exp, out)?;
+    }
+    if let Some(path) = &args.plot {
+        let title = format!("{}: L = {} mm, N = {}", exp.name, exp.container.length_m * 1e3, exp.particles.n);
+        gdamp::plot::save(path, 1000, 800, &gdamp::plot::sim::RunFigure { run: &run, title })?;
     }
     let s = &run.summary;
     if args.json {

@@ -97,6 +97,8 @@ pub fn save<F: Figure>(
 
 use image::ImageEncoder;
 
+pub mod sim;
+
 /// A plain x-y line chart: several named series on shared axes.
 pub struct LineChart {
     pub title: String,
