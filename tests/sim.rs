@@ -346,3 +346,21 @@ fn cell_grid_run_is_exact() {
     let rel = (t.input_power_w - t.power_w).abs() / t.power_w;
     assert!(rel < 0.1, "input {} vs loss {}", t.input_power_w, t.power_w);
 }
+
+/// Seed 000 Fig. 8: the time to lose 95 % of the energy against box length,
+/// from the collected start, is shortest within 15 % of Eq. 17's
+/// L_opt = pi Delta0 sqrt(M / (M + N m)) + sigma_layer = 311 mm.
+#[test]
+fn box_length_scan_optimum_near_eq17() {
+    use gdamp::sim::scan::{parse_range, scan_box_length, ScanOptions};
+    let mut e = bannerman();
+    e.run.duration_s = 15.0;
+    let lengths = parse_range("0.16:0.40:0.02").unwrap();
+    let r = scan_box_length(&e, &lengths, &ScanOptions { ensemble: 3, progress: false }).unwrap();
+    let m = e.container.mass_kg;
+    let l_opt = std::f64::consts::PI * 0.1075 * (m / e.total_mass_kg()).sqrt() + 0.0197;
+    assert!((l_opt - 0.311).abs() < 0.001, "{l_opt}");
+    let best = r.best_box_length_m.unwrap();
+    eprintln!("{}", r.table());
+    assert!((best - l_opt).abs() / l_opt < 0.15, "optimum {best} m vs Eq. 17 {l_opt} m");
+}
