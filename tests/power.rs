@@ -427,3 +427,21 @@ fn two_period_record_is_accepted_and_shorter_is_rejected() {
         .to_string();
     assert!(err.contains("too short"), "{err}");
 }
+
+#[test]
+fn uniform_period_window_is_exact_on_periodic_records_with_offset() {
+    use gdamp::power::Window;
+    let (fs, n) = (5000.0, 6173);
+    let dt = 1.0 / fs;
+    let d = Drive { fd: 23.7, x: 2e-3, phi: 0.4 };
+    let c = 12.5;
+    let force = sample(n, dt, |t| c * d.v(t) + 0.3 * d.a(t) + 0.7);
+    let accel = sample(n, dt, |t| d.a(t) + 0.4);
+    let truth = c * (d.x * d.w()).powi(2) / 2.0;
+    let opts = PowerOptions { window: Window::Periods, drive_hz: Some(d.fd), ..Default::default() };
+    let r = run(&force, &accel, &opts);
+    let e = rel(r.power_w, truth);
+    println!("uniform window: rel error {e:.3e}");
+    assert!(e <= 1e-5, "uniform-window rel error {e}");
+    assert_eq!(r.cycles_used, 29);
+}

@@ -23,6 +23,9 @@ pub struct Cmd {
     /// Sum every DFT bin (the papers' plain formula) instead of the drive harmonics.
     #[arg(long)]
     pub all_bins: bool,
+    /// Weighting of the periods: taper (sin^4, rejects drift and stray tones) or periods (uniform).
+    #[arg(long, value_enum, default_value_t = power::Window::Taper)]
+    pub window: power::Window,
     /// Use at most this many drive harmonics (default: all below Nyquist).
     #[arg(long, value_name = "N")]
     pub harmonics: Option<usize>,
@@ -60,6 +63,7 @@ pub fn run(args: Cmd) -> anyhow::Result<()> {
         drive_hz: args.drive_hz,
         drive_hint_hz: None,
         all_bins: args.all_bins,
+        window: args.window,
         max_harmonics: args.harmonics,
         particle_mass_kg: args.particle_mass_kg,
         enclosure_mass_kg: args.enclosure_mass_kg,

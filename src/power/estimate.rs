@@ -1,8 +1,8 @@
 //! The estimator proper: drive frequency, harmonic coefficients, corrections,
 //! power and its uncertainty. See the module docs of [`crate::power`].
 
-use super::spectrum::{averaged_spectrum, packed_sums, refine_peak, taper_sum};
-use super::{Harmonic, PowerOptions, PowerReport, Signal};
+use super::spectrum::{averaged_spectrum, packed_sums, refine_peak, weight_sum, Weights};
+use super::{Harmonic, PowerOptions, PowerReport, Signal, Window};
 use crate::error::{Error, Result};
 use rustfft::num_complex::Complex64 as C;
 use std::f64::consts::PI;
@@ -49,7 +49,13 @@ pub fn estimate_power(force: &Signal, accel: &Signal, opts: &PowerOptions) -> Re
             format!("drive frequency {drive_hz} Hz is not below Nyquist ({} Hz)", 0.5 * fs),
         ));
     }
-    let span_s = (n - 1) as f64 * dt;
+    // n samples cover n dt: the taper is zero at the window's end, so a
+    // window of exactly n dt needs no sample at its end point.
+    // (Uniform weights need the sample at the window's end: span (n - 1) dt.)
+    let span_s = match opts.window {
+        Window::Taper => n as f64 * dt,
+        Window::Periods => (n - 1) as f64 * dt,
+    };
     // Slack of 1e-6 periods so that a record of exactly M periods counts as M
     // even when the detected frequency is a hair low (the taper is ~0 there).
     let cycles = span_s * drive_hz + 1e-6;
@@ -63,21 +69,30 @@ pub fn estimate_power(force: &Signal, accel: &Signal, opts: &PowerOptions) -> Re
     }
     let m = cycles.floor() as usize;
     let t_w = m as f64 / drive_hz;
-    let n_used = ((t_w / dt + 1e-9).floor() as usize + 1).min(n);
-    let p = if m >= 3 { 2 } else { 1 };
+    let weights = match opts.window {
+        Window::Taper => Weights::taper(dt, t_w, if m >= 3 { 2 } else { 1 }),
+        Window::Periods => Weights::uniform(dt, t_w),
+    };
+    let n_used = weights.len().min(n);
     let bin_hz = 1.0 / t_w;
     let mut k_max = ((0.5 * fs - 7.0 * bin_hz) / drive_hz).floor().max(1.0) as usize;
     if let Some(h) = opts.max_harmonics {
         k_max = k_max.min(h.max(1));
     }
-    let noise_js: Vec<usize> = if m >= 6 { NOISE_OFFSETS.filter(|&j| j + 3 <= m).collect() } else { Vec::new() };
+    // Whole-period bins where the window's spectrum is zero: beyond 2 bins of
+    // a harmonic for the taper, any nonzero offset for uniform weights.
+    let noise_js: Vec<usize> = match opts.window {
+        Window::Taper if m >= 6 => NOISE_OFFSETS.filter(|&j| j + 3 <= m).collect(),
+        Window::Periods if m >= 2 => (1..=4).filter(|&j| j < m).collect(),
+        _ => Vec::new(),
+    };
     let mut offsets = vec![0.0];
     for &j in &noise_js {
         offsets.push(j as f64 * bin_hz);
         offsets.push(-(j as f64) * bin_hz);
     }
-    let sums = packed_sums(f, a, n_used, dt, t_w, p, drive_hz, k_max, &offsets);
-    let norm = taper_sum(n_used, dt, t_w, p);
+    let sums = packed_sums(f, a, n_used, dt, &weights, drive_hz, k_max, &offsets);
+    let norm = weight_sum(n_used, &weights);
     // Two-sided coefficients of force and acceleration at i f_d + off, from the
     // packed sums at +nu and -nu (the grid of the opposite offset).
     let coeffs = |o_pos: usize, o_neg: usize, k: usize| -> (C, C) {
@@ -189,6 +204,7 @@ pub fn estimate_power(force: &Signal, accel: &Signal, opts: &PowerOptions) -> Re
         samples_used: n_used,
         sample_hz: fs,
         method: if opts.all_bins { "all_bins" } else { "harmonics" }.to_string(),
+        window: opts.window,
         power_w,
         energy_per_cycle_j: energy,
         displacement_amplitude_m: x,

@@ -73,6 +73,7 @@ pub mod spectrum;
 pub use batch::{analyse_batch, BatchOptions, BatchReport, BatchRow};
 pub use estimate::estimate_power;
 pub use input::{read_recording, Columns};
+
 pub use plot::plot_power;
 
 use std::path::PathBuf;
@@ -105,6 +106,21 @@ impl Signal {
     }
 }
 
+/// How the analysis window weights the M whole drive periods it spans.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Window {
+    /// sin^4(pi t / T_w): exact for periodic signals, rejects drift (leak
+    /// ~1/m^5) and stray tones; for fluctuating signals a weighted mean with
+    /// about 1.9 times the variance of a uniform one.
+    #[default]
+    Taper,
+    /// Every period weighted alike (trapezoid rule, fractional end): the
+    /// plain time mean of f v over whole periods, exact for periodic signals
+    /// and DC, but drift leaks as ~0.3 drift/M and stray tones as sinc side lobes.
+    Periods,
+}
+
 /// Options of [`estimate_power`]. Every field has a neutral default.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PowerOptions {
@@ -114,6 +130,8 @@ pub struct PowerOptions {
     pub drive_hint_hz: Option<f64>,
     /// Use the papers' plain all-bins formula for `power_w`.
     pub all_bins: bool,
+    /// Weighting of the periods in the harmonic estimate.
+    pub window: Window,
     /// Use at most this many harmonics (default: all below Nyquist).
     pub max_harmonics: Option<usize>,
     /// Mass of the particles, kg, for the efficiency.
@@ -134,6 +152,7 @@ impl Default for PowerOptions {
             drive_hz: None,
             drive_hint_hz: None,
             all_bins: false,
+            window: Window::Taper,
             max_harmonics: None,
             particle_mass_kg: None,
             enclosure_mass_kg: 0.0,
@@ -184,6 +203,8 @@ pub struct PowerReport {
     pub sample_hz: f64,
     /// `"harmonics"` or `"all_bins"`: how `power_w` was summed.
     pub method: String,
+    /// The window of the harmonic estimate.
+    pub window: Window,
     /// Mean dissipated power, W.
     pub power_w: f64,
     /// Energy dissipated per drive cycle, J.

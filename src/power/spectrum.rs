@@ -36,9 +36,76 @@ fn cis_neg(cycles: f64) -> C {
     C::new(co, -s)
 }
 
-/// Tapered sums of the packed signal z_n = w_n (x_n + j y_n), n < n_used, with
-/// w_n = taper(n dt / t_w_s, p), at the frequencies i step_hz + offset for
-/// i = -k_max..=k_max and each offset in `offsets_hz`.
+/// The weights of the analysis window over [0, t_w] (t_w = M drive periods).
+///
+/// Both shapes keep the harmonics of a periodic signal exactly orthogonal: the
+/// T-periodic sum of the weights is constant.
+#[derive(Debug, Clone, Copy)]
+pub struct Weights {
+    dt_s: f64,
+    t_w_s: f64,
+    /// `Some(p)`: the taper sin^(2p)(pi t / t_w); `None`: uniform (trapezoid rule
+    /// with a fractional last interval).
+    taper_p: Option<u32>,
+    n_last: usize,
+    theta: f64,
+}
+
+impl Weights {
+    /// The sin^(2p) taper.
+    pub fn taper(dt_s: f64, t_w_s: f64, p: u32) -> Self {
+        Weights { dt_s, t_w_s, taper_p: Some(p), n_last: 0, theta: 0.0 }
+    }
+
+    /// Uniform weights: the trapezoid rule on [0, t_w], the last partial
+    /// interval by linear interpolation (t_w = (n_last + theta) dt).
+    pub fn uniform(dt_s: f64, t_w_s: f64) -> Self {
+        let x = t_w_s / dt_s;
+        let n_last = (x + 1e-9).floor() as usize;
+        let theta = (x - n_last as f64).max(0.0);
+        Weights { dt_s, t_w_s, taper_p: None, n_last, theta }
+    }
+
+    /// Number of samples with a nonzero weight.
+    pub fn len(&self) -> usize {
+        match self.taper_p {
+            Some(_) => (self.t_w_s / self.dt_s + 1e-9).floor() as usize + 1,
+            None if self.theta > 0.0 => self.n_last + 2,
+            None => self.n_last + 1,
+        }
+    }
+
+    /// Always false: a window holds at least one sample.
+    pub fn is_empty(&self) -> bool {
+        false
+    }
+
+    /// Weight of sample n.
+    #[inline]
+    pub fn at(&self, n: usize) -> f64 {
+        match self.taper_p {
+            Some(p) => taper(n as f64 * self.dt_s / self.t_w_s, p),
+            None => {
+                let th = self.theta;
+                if n == 0 {
+                    0.5
+                } else if n < self.n_last {
+                    1.0
+                } else if n == self.n_last {
+                    0.5 + th - 0.5 * th * th
+                } else if n == self.n_last + 1 {
+                    0.5 * th * th
+                } else {
+                    0.0
+                }
+            }
+        }
+    }
+}
+
+/// Weighted sums of the packed signal z_n = w_n (x_n + j y_n), n < n_used,
+/// at the frequencies i step_hz + offset for i = -k_max..=k_max and each
+/// offset in `offsets_hz`.
 ///
 /// Result: one vector of 2 k_max + 1 sums per offset, index i + k_max.
 /// Cost O(n log L) per offset through a chirp-z transform over segments of
@@ -50,8 +117,7 @@ pub fn packed_sums(
     y: &[f64],
     n_used: usize,
     dt_s: f64,
-    t_w_s: f64,
-    p: u32,
+    weights: &Weights,
     step_hz: f64,
     k_max: usize,
     offsets_hz: &[f64],
@@ -122,7 +188,7 @@ pub fn packed_sums(
                 for (m, zm) in z.iter_mut().enumerate() {
                     let n = n0 + m;
                     *zm = if n < n1 {
-                        let w = taper(n as f64 * dt_s / t_w_s, p);
+                        let w = weights.at(n);
                         C::new(w * x[n], w * y[n])
                     } else {
                         C::new(0.0, 0.0)
@@ -167,9 +233,9 @@ pub fn packed_sums(
     total
 }
 
-/// Sum of the taper weights over n < n_used.
-pub fn taper_sum(n_used: usize, dt_s: f64, t_w_s: f64, p: u32) -> f64 {
-    (0..n_used).map(|n| taper(n as f64 * dt_s / t_w_s, p)).sum()
+/// Sum of the weights over n < n_used.
+pub fn weight_sum(n_used: usize, weights: &Weights) -> f64 {
+    (0..n_used).map(|n| weights.at(n)).sum()
 }
 
 /// Tapered sums S0, S1, S2 = sum_n n^q w_n y_n e^{-j 2 pi f n dt} (q = 0, 1, 2)
@@ -305,7 +371,7 @@ mod tests {
             let t_w = (n as f64 - 1.5) * dt;
             let step = 7.77;
             let offs = [0.0, 3.0 / t_w, -4.0 / t_w];
-            let got = packed_sums(&x, &y, n, dt, t_w, 2, step, k_max, &offs);
+            let got = packed_sums(&x, &y, n, dt, &Weights::taper(dt, t_w, 2), step, k_max, &offs);
             for (o, off) in offs.iter().enumerate() {
                 for i in 0..2 * k_max + 1 {
                     let nu = (i as f64 - k_max as f64) * step + off;
