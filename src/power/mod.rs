@@ -30,6 +30,12 @@
 //!    and stray tones leak only through side lobes falling as 1/m^5. The
 //!    coefficients are evaluated exactly at k f_d (not at FFT bin centres) by
 //!    a chirp-z transform, for every harmonic below Nyquist.
+//!    With `window: Periods` the weights are uniform instead (trapezoid rule
+//!    with a fractional last interval): every period counts alike, as in a
+//!    simulator's truth window, at the price of drift and stray-tone leakage.
+//!    For a fluctuating (granular) record the taper gives a sin^4-weighted
+//!    mean of the power over the record; the simulator round trip shows the
+//!    difference (tests/power_sim.rs).
 //! 3. Corrections act per harmonic: the accelerometer's delay (`lag_s`) as a
 //!    phase e^{j w lag}, its first-order high-pass by dividing by
 //!    H(jw) = jw tau / (1 + jw tau), and the enclosure's inertia by
@@ -97,7 +103,12 @@ pub struct Signal {
 impl Signal {
     /// A signal not tied to a file.
     pub fn new(t0_s: f64, dt_s: f64, values: Vec<f64>) -> Self {
-        Signal { t0_s, dt_s, values, source: None }
+        Signal {
+            t0_s,
+            dt_s,
+            values,
+            source: None,
+        }
     }
 
     /// The name used in messages: the file, or `what`.
