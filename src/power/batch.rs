@@ -246,7 +246,7 @@ impl Figure for MapFigure<'_> {
             .filter_map(|r| r.report.as_ref())
             .map(|p| (p.drive_hz, p.gamma, p.efficiency))
             .collect();
-        let (main, bar) = root.split_horizontally(800);
+        let (main, bar) = root.split_horizontally(760);
         let xr = crate::plot::padded_range(pts.iter().map(|p| p.0));
         let yr = crate::plot::padded_range(pts.iter().map(|p| p.1));
         let e_max = pts
@@ -284,12 +284,14 @@ impl Figure for MapFigure<'_> {
         let mut cb = ChartBuilder::on(&bar)
             .margin_top(50)
             .margin_bottom(52)
-            .margin_right(40)
-            .y_label_area_size(50)
+            .margin_right(35)
+            .margin_left(10)
+            .y_label_area_size(55)
             .caption("efficiency", ("sans-serif", 14))
             .build_cartesian_2d(0.0..1.0, 0.0..e_max)
             .map_err(de)?;
         cb.configure_mesh()
+            .y_label_formatter(&|v| format!("{v:.2}"))
             .disable_x_axis()
             .disable_x_mesh()
             .disable_y_mesh()
