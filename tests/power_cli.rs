@@ -176,6 +176,15 @@ fn bad_inputs_exit_2_naming_the_file() {
         stderr(&o)
     );
 
+    // Too short, with the drive left to detection.
+    let o = gdamp(&["power", fs_.to_str().unwrap(), as_.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("accel.csv") && stderr(&o).contains("too short"),
+        "{}",
+        stderr(&o)
+    );
+
     let silent: String = good_a
         .lines()
         .enumerate()

@@ -363,6 +363,16 @@ fn detect_drive(a: &[f64], dt: f64, hint: Option<f64>, name: &std::path::Path) -
     let k = (k_lo..=k_hi)
         .max_by(|&i, &j| spec[i].total_cmp(&spec[j]))
         .unwrap_or(k_lo);
+    if k < 2 && hint.is_none() {
+        return Err(Error::file(
+            name,
+            format!(
+                "record too short: the strongest accelerometer tone (bin {k}, {:.4} Hz) makes fewer than 2 periods in {:.6} s; expected at least 2 drive periods (or give --drive-hz)",
+                k as f64 * bin,
+                n as f64 * dt
+            ),
+        ));
+    }
     let mut floor: Vec<f64> = spec[1..=last].to_vec();
     let floor = median(&mut floor).max(f64::MIN_POSITIVE);
     if spec[k] < 100.0 * floor {
@@ -395,10 +405,13 @@ fn detect_drive(a: &[f64], dt: f64, hint: Option<f64>, name: &std::path::Path) -
         }
         len = (len * 16).min(n);
     }
-    if !(f > 0.0 && f.is_finite()) {
+    if !(f > 0.0 && f.is_finite()) || (f - (k as f64 + delta) * bin).abs() > 2.0 * bin {
         return Err(Error::file(
             name,
-            "could not locate the drive frequency; give --drive-hz",
+            format!(
+                "could not refine the drive frequency near {:.4} Hz; give --drive-hz",
+                k as f64 * bin
+            ),
         ));
     }
     Ok(f)
