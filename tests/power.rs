@@ -652,3 +652,25 @@ fn uniform_period_window_is_exact_on_periodic_records_with_offset() {
     assert!(e <= 1e-5, "uniform-window rel error {e}");
     assert_eq!(r.cycles_used, 29);
 }
+
+#[test]
+fn same_answer_on_one_thread_and_many() {
+    let fs = 10000.0;
+    let dt = 1.0 / fs;
+    let d = Drive {
+        fd: 23.7,
+        x: 1e-3,
+        phi: 0.1,
+    };
+    let (mut f, mut a, _) = viscous_record(fs, 200_000, &d, 8.0, 0);
+    sensors::add_noise(&mut f, 0.01, 1).unwrap();
+    sensors::add_noise(&mut a, 0.1, 2).unwrap();
+    let (fs_, as_) = (Signal::new(0.0, dt, f), Signal::new(0.0, dt, a));
+    let many = run(&fs_, &as_, &PowerOptions::default());
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    let one = pool.install(|| run(&fs_, &as_, &PowerOptions::default()));
+    assert_eq!(many, one);
+}
