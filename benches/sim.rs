@@ -16,19 +16,34 @@ fn median(mut v: Vec<f64>) -> f64 {
 fn main() {
     // `cargo bench` passes --bench; a filter argument is ignored.
     let cases: Vec<(&str, gdamp::config::Experiment, usize)> = vec![
-        ("bannerman2011 L=40 mm, 10 s", {
-            let mut e = preset("bannerman2011").unwrap();
-            e.container.length_m = 0.040;
-            e
-        }, 9),
-        ("bannerman2011 L=311 mm, 10 s", {
-            let mut e = preset("bannerman2011").unwrap();
-            e.container.length_m = 0.311;
-            e
-        }, 9),
-        ("sack2013 A=30 mm, 7 s, 473 beads", preset("sack2013").unwrap(), 3),
+        (
+            "bannerman2011 L=40 mm, 10 s",
+            {
+                let mut e = preset("bannerman2011").unwrap();
+                e.container.length_m = 0.040;
+                e
+            },
+            9,
+        ),
+        (
+            "bannerman2011 L=311 mm, 10 s",
+            {
+                let mut e = preset("bannerman2011").unwrap();
+                e.container.length_m = 0.311;
+                e
+            },
+            9,
+        ),
+        (
+            "sack2013 A=30 mm, 7 s, 473 beads",
+            preset("sack2013").unwrap(),
+            3,
+        ),
     ];
-    println!("{:<36} {:>10} {:>12} {:>14} {:>12}", "case", "events", "wall (ms)", "events/s", "vs DynamO");
+    println!(
+        "{:<36} {:>10} {:>12} {:>14} {:>12}",
+        "case", "events", "wall (ms)", "events/s", "vs DynamO"
+    );
     for (name, exp, reps) in cases {
         let mut walls = Vec::new();
         let mut events = 0;

@@ -78,6 +78,10 @@ pub struct SpringConfig {
     /// Spring constant (N/m).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub k_n_m: Option<f64>,
+    /// Linear dashpot on the box, c in F = -c v (N s/m): air drag, spring
+    /// losses (the `viscous-damping` extension). 0 by default.
+    #[serde(default)]
+    pub damping_n_s_m: f64,
 }
 
 /// Prescribed sinusoidal motion of the enclosure.
@@ -255,6 +259,7 @@ fn bannerman2011() -> Experiment {
         spring: SpringConfig {
             unloaded_hz: Some(1.23),
             k_n_m: None,
+            damping_n_s_m: 0.0,
         },
         drive: None,
         particles: ParticleConfig {
@@ -338,6 +343,7 @@ pub struct Overrides {
     pub particle_mass_kg: Option<f64>,
     pub unloaded_hz: Option<f64>,
     pub spring_k_n_m: Option<f64>,
+    pub spring_damping_n_s_m: Option<f64>,
     pub e_pp: Option<f64>,
     pub e_pw: Option<f64>,
     pub elastic_below_m_s: Option<f64>,
@@ -413,6 +419,7 @@ impl Experiment {
             self.spring.k_n_m = Some(k);
             self.spring.unloaded_hz = None;
         }
+        set!(self.spring.damping_n_s_m, o.spring_damping_n_s_m);
         set!(self.restitution.e_pp, o.e_pp);
         set!(self.restitution.e_pw, o.e_pw);
         set!(self.restitution.elastic_below_m_s, o.elastic_below_m_s);
@@ -569,6 +576,14 @@ impl Experiment {
                     }
                     (Some(k), None) => positive("spring.k_n_m", k)?,
                     (None, Some(f)) => positive("spring.unloaded_hz", f)?,
+                }
+                let c = self.spring.damping_n_s_m;
+                let critical = 2.0 * (self.spring_k_n_m() * self.container.mass_kg).sqrt();
+                if !(c.is_finite() && c >= 0.0 && c < critical) {
+                    return Err(Error::param(
+                        "spring.damping_n_s_m",
+                        format!("must lie in [0, {critical:.4}) (below critical damping), got {c}"),
+                    ));
                 }
                 if !self.initial.amplitude_m.is_finite() {
                     return Err(Error::param(

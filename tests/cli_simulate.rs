@@ -68,7 +68,7 @@ fn simulate_writes_outputs_and_json() {
     );
     assert_eq!(
         head("energy.csv"),
-        "t_s,box_j,spring_j,granulate_j,total_j,loss_pp_j,loss_end_walls_j,loss_side_walls_j"
+        "t_s,box_j,spring_j,granulate_j,total_j,loss_pp_j,loss_end_walls_j,loss_side_walls_j,loss_dashpot_j"
     );
     assert_eq!(head("particles.csv"), "t_s,id,x_m,y_m,z_m");
     let run: serde_json::Value =

@@ -23,11 +23,13 @@ fn run(exp: &Experiment) -> SimRun {
 
 #[test]
 fn elastic_run_conserves_energy_and_momentum() {
-    for (initial, gravity) in [
-        (Arrangement::Collected, [0.0, 0.0, 0.0]),
-        (Arrangement::Spread, [0.3, -0.2, 0.1]),
+    for (initial, gravity, damping) in [
+        (Arrangement::Collected, [0.0, 0.0, 0.0], 0.0),
+        (Arrangement::Spread, [0.3, -0.2, 0.1], 0.0),
+        (Arrangement::Collected, [0.0, 0.0, 0.0], 0.03),
     ] {
         let mut e = bannerman();
+        e.spring.damping_n_s_m = damping;
         e.restitution.e_pp = 1.0;
         e.restitution.e_pw = 1.0;
         e.initial.arrangement = initial;
@@ -38,7 +40,7 @@ fn elastic_run_conserves_energy_and_momentum() {
         let worst = r
             .energy
             .iter()
-            .map(|row| ((row.total_j - e0) / e0).abs())
+            .map(|row| ((row.total_j + row.loss_dashpot_j - e0) / e0).abs())
             .fold(0.0, f64::max);
         assert!(worst < 1e-9, "{initial:?}: relative energy drift {worst:e}");
         // Momentum of box + beads changes only by the spring's (and gravity's) impulse.
@@ -69,9 +71,10 @@ fn elastic_run_conserves_energy_and_momentum() {
 
 #[test]
 fn inelastic_energy_balance_closes() {
-    for l in [0.04, 0.104, 0.311] {
+    for (l, c) in [(0.04, 0.0), (0.104, 0.0), (0.311, 0.0), (0.065, 0.02)] {
         let mut e = bannerman();
         e.container.length_m = l;
+        e.spring.damping_n_s_m = c;
         e.run.duration_s = 10.0;
         let r = run(&e);
         let e0 = r.energy[0].total_j;
@@ -79,7 +82,10 @@ fn inelastic_energy_balance_closes() {
             .energy
             .iter()
             .map(|row| {
-                let lost = row.loss_pp_j + row.loss_end_walls_j + row.loss_side_walls_j;
+                let lost = row.loss_pp_j
+                    + row.loss_end_walls_j
+                    + row.loss_side_walls_j
+                    + row.loss_dashpot_j;
                 ((e0 - row.total_j) - lost).abs() / e0
             })
             .fold(0.0, f64::max);
@@ -120,6 +126,7 @@ fn same_seed_gives_identical_output_and_seeds_differ() {
 fn single_bead_matches_fine_step_reference() {
     let (m, big_m, k, e_pw, l, d) = (0.00404, 0.434, 25.92, 0.76, 0.065, 0.01);
     let gx = 0.4;
+    let c_damp = 0.05;
     let h = 0.5 * l - 0.5 * d;
     let x_b0 = 0.1075;
     let bead0 = [x_b0 - 0.01, 0.0, 0.0];
@@ -135,7 +142,7 @@ fn single_bead_matches_fine_step_reference() {
     let mut eng = Engine::new(
         params,
         &[bead0],
-        BoxMotion::spring(big_m, k, gx, x_b0),
+        BoxMotion::spring(big_m, k, c_damp, gx, x_b0),
         0,
         1.0,
         0.0,
@@ -154,13 +161,19 @@ fn single_bead_matches_fine_step_reference() {
     // Reference: fixed steps of 1 microsecond; on a crossing, the step is
     // cut at the interpolated contact, the collision applied, and the rest
     // of the step integrated.
-    let acc = |xb: f64| -k / big_m * xb + gx;
+    let acc = |xb: f64, vb: f64| -k / big_m * xb - c_damp / big_m * vb + gx;
     let advance = |s: [f64; 4], dt: f64| -> [f64; 4] {
         let [xb, vb, x, u] = s;
-        let (k1x, k1v) = (vb, acc(xb));
-        let (k2x, k2v) = (vb + 0.5 * dt * k1v, acc(xb + 0.5 * dt * k1x));
-        let (k3x, k3v) = (vb + 0.5 * dt * k2v, acc(xb + 0.5 * dt * k2x));
-        let (k4x, k4v) = (vb + dt * k3v, acc(xb + dt * k3x));
+        let (k1x, k1v) = (vb, acc(xb, vb));
+        let (k2x, k2v) = (
+            vb + 0.5 * dt * k1v,
+            acc(xb + 0.5 * dt * k1x, vb + 0.5 * dt * k1v),
+        );
+        let (k3x, k3v) = (
+            vb + 0.5 * dt * k2v,
+            acc(xb + 0.5 * dt * k2x, vb + 0.5 * dt * k2v),
+        );
+        let (k4x, k4v) = (vb + dt * k3v, acc(xb + dt * k3x, vb + dt * k3v));
         [
             xb + dt / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x),
             vb + dt / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v),
@@ -356,11 +369,22 @@ fn box_length_scan_optimum_near_eq17() {
     let mut e = bannerman();
     e.run.duration_s = 15.0;
     let lengths = parse_range("0.16:0.40:0.02").unwrap();
-    let r = scan_box_length(&e, &lengths, &ScanOptions { ensemble: 3, progress: false }).unwrap();
+    let r = scan_box_length(
+        &e,
+        &lengths,
+        &ScanOptions {
+            ensemble: 3,
+            progress: false,
+        },
+    )
+    .unwrap();
     let m = e.container.mass_kg;
     let l_opt = std::f64::consts::PI * 0.1075 * (m / e.total_mass_kg()).sqrt() + 0.0197;
     assert!((l_opt - 0.311).abs() < 0.001, "{l_opt}");
     let best = r.best_box_length_m.unwrap();
     eprintln!("{}", r.table());
-    assert!((best - l_opt).abs() / l_opt < 0.15, "optimum {best} m vs Eq. 17 {l_opt} m");
+    assert!(
+        (best - l_opt).abs() / l_opt < 0.15,
+        "optimum {best} m vs Eq. 17 {l_opt} m"
+    );
 }

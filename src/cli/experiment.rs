@@ -85,6 +85,14 @@ pub struct ExperimentArgs {
         help_heading = "Experiment overrides"
     )]
     pub spring_k_n_m: Option<f64>,
+    /// Linear dashpot on the box, F = -c v (N s/m).
+    #[arg(
+        long,
+        allow_negative_numbers = true,
+        value_name = "N_S_PER_M",
+        help_heading = "Experiment overrides"
+    )]
+    pub spring_damping_n_s_m: Option<f64>,
     /// Bead-bead coefficient of restitution.
     #[arg(
         long,
@@ -172,6 +180,7 @@ impl ExperimentArgs {
             particle_mass_kg: self.particle_mass_kg,
             unloaded_hz: self.unloaded_hz,
             spring_k_n_m: self.spring_k_n_m,
+            spring_damping_n_s_m: self.spring_damping_n_s_m,
             e_pp: self.e_pp,
             e_pw: self.e_pw,
             elastic_below_m_s: self.elastic_below_m_s,

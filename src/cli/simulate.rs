@@ -77,8 +77,18 @@ pub fn run(args: Cmd) -> anyhow::Result<()> {
         sim::write_run(&run, &exp, out)?;
     }
     if let Some(path) = &args.plot {
-        let title = format!("{}: L = {} mm, N = {}", exp.name, exp.container.length_m * 1e3, exp.particles.n);
-        gdamp::plot::save(path, 1000, 800, &gdamp::plot::sim::RunFigure { run: &run, title })?;
+        let title = format!(
+            "{}: L = {} mm, N = {}",
+            exp.name,
+            exp.container.length_m * 1e3,
+            exp.particles.n
+        );
+        gdamp::plot::save(
+            path,
+            1000,
+            800,
+            &gdamp::plot::sim::RunFigure { run: &run, title },
+        )?;
     }
     let s = &run.summary;
     if args.json {

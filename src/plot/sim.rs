@@ -17,7 +17,10 @@ impl Figure for RunFigure<'_> {
         let (top, bottom) = root.split_vertically(root.dim_in_pixel().1 / 2);
         let tr = &self.run.trajectory;
         let t_range = padded_range(tr.iter().map(|r| r.t_s));
-        let x_range = padded_range(tr.iter().flat_map(|r| [r.box_x_m * 1e3, r.granulate_x_m * 1e3]));
+        let x_range = padded_range(
+            tr.iter()
+                .flat_map(|r| [r.box_x_m * 1e3, r.granulate_x_m * 1e3]),
+        );
         let mut c = ChartBuilder::on(&top)
             .caption(&self.title, ("sans-serif", 20))
             .margin(10)
@@ -30,14 +33,19 @@ impl Figure for RunFigure<'_> {
             .y_desc("x (mm)")
             .draw()
             .map_err(de)?;
-        let series: [(&str, fn(&crate::sim::TrajectoryRow) -> f64); 2] =
-            [("box", |r| r.box_x_m * 1e3), ("granulate centre of mass", |r| r.granulate_x_m * 1e3)];
+        let series: [(&str, fn(&crate::sim::TrajectoryRow) -> f64); 2] = [
+            ("box", |r| r.box_x_m * 1e3),
+            ("granulate centre of mass", |r| r.granulate_x_m * 1e3),
+        ];
         for (k, (name, f)) in series.iter().enumerate() {
             let col = palette(k);
-            c.draw_series(LineSeries::new(tr.iter().map(|r| (r.t_s, f(r))), col.stroke_width(1)))
-                .map_err(de)?
-                .label(*name)
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(2)));
+            c.draw_series(LineSeries::new(
+                tr.iter().map(|r| (r.t_s, f(r))),
+                col.stroke_width(1),
+            ))
+            .map_err(de)?
+            .label(*name)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(2)));
         }
         c.configure_series_labels()
             .position(SeriesLabelPosition::UpperRight)
@@ -47,7 +55,12 @@ impl Figure for RunFigure<'_> {
             .map_err(de)?;
 
         let en = &self.run.energy;
-        let e_range = padded_range(en.iter().flat_map(|r| [r.total_j, r.loss_pp_j + r.loss_end_walls_j + r.loss_side_walls_j]));
+        let e_range = padded_range(en.iter().flat_map(|r| {
+            [
+                r.total_j,
+                r.loss_pp_j + r.loss_end_walls_j + r.loss_side_walls_j,
+            ]
+        }));
         let mut c = ChartBuilder::on(&bottom)
             .margin(10)
             .x_label_area_size(35)
@@ -67,10 +80,13 @@ impl Figure for RunFigure<'_> {
         ];
         for (k, (name, f)) in series.iter().enumerate() {
             let col = palette(k);
-            c.draw_series(LineSeries::new(en.iter().map(|r| (r.t_s, f(r))), col.stroke_width(2)))
-                .map_err(de)?
-                .label(*name)
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(2)));
+            c.draw_series(LineSeries::new(
+                en.iter().map(|r| (r.t_s, f(r))),
+                col.stroke_width(2),
+            ))
+            .map_err(de)?
+            .label(*name)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(2)));
         }
         c.configure_series_labels()
             .position(SeriesLabelPosition::MiddleRight)

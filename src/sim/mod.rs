@@ -80,6 +80,8 @@ pub struct EnergyRow {
     pub loss_pp_j: f64,
     pub loss_end_walls_j: f64,
     pub loss_side_walls_j: f64,
+    /// Energy taken by the spring's dashpot (`spring.damping_n_s_m`).
+    pub loss_dashpot_j: f64,
 }
 
 /// One bead at one sample of `particles.csv`.
@@ -134,7 +136,7 @@ pub struct SimRun {
     pub particles: Vec<ParticleRow>,
     /// Total momentum along x of box and beads at each sample (kg m/s).
     pub momentum_x: Vec<f64>,
-    /// Spring impulse -k \int x dt plus gravity impulse, from 0 to each sample (N s).
+    /// Spring and dashpot impulse plus gravity impulse, from 0 to each sample (N s).
     pub external_impulse_x: Vec<f64>,
     pub shaker: Option<ShakerRecord>,
     pub summary: Summary,
@@ -169,6 +171,7 @@ pub fn simulate(exp: &Experiment, opts: &SimOptions) -> Result<SimRun> {
             BoxMotion::spring(
                 b.mass_kg,
                 exp.spring_k_n_m(),
+                exp.spring.damping_n_s_m,
                 exp.gravity_m_s2[0],
                 exp.initial.amplitude_m,
             ),
@@ -436,11 +439,12 @@ impl Recorder {
             loss_pp_j: l.pp_j,
             loss_end_walls_j: l.end_walls_j,
             loss_side_walls_j: l.side_walls_j,
+            loss_dashpot_j: e.motion.dashpot_loss(t),
         });
         self.momentum_x.push(px + big_m * bs.v_m_s);
         let m_tot = big_m + m * n as f64;
         self.external_impulse_x
-            .push(e.motion.spring_impulse(t) + m_tot * g[0] * t);
+            .push(e.motion.external_impulse(t) + m_tot * g[0] * t);
     }
 
     fn finish(self, e: &Engine, wall_s: f64, shaker: Option<ShakerRecord>) -> SimRun {

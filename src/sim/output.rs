@@ -38,7 +38,7 @@ pub fn write_run(run: &SimRun, exp: &Experiment, dir: &Path) -> Result<()> {
     )?;
     write_csv(
         &dir.join("energy.csv"),
-        "t_s,box_j,spring_j,granulate_j,total_j,loss_pp_j,loss_end_walls_j,loss_side_walls_j",
+        "t_s,box_j,spring_j,granulate_j,total_j,loss_pp_j,loss_end_walls_j,loss_side_walls_j,loss_dashpot_j",
         run.energy.iter().map(|r| {
             [
                 r.t_s,
@@ -49,6 +49,7 @@ pub fn write_run(run: &SimRun, exp: &Experiment, dir: &Path) -> Result<()> {
                 r.loss_pp_j,
                 r.loss_end_walls_j,
                 r.loss_side_walls_j,
+                r.loss_dashpot_j,
             ]
         }),
     )?;
