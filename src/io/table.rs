@@ -80,20 +80,39 @@ impl Table {
 
 /// Reads the columns named by `specs` from the CSV file at `path`.
 ///
-/// The first non-comment line is the header. Lines starting with `#` are
-/// skipped. Every selected cell must parse as a finite number; the error names
+/// The first line that does not start with `#` is the header; `#` lines
+/// may only come before it. Every selected cell must parse as a finite number; the error names
 /// the file, the line and the column otherwise.
 pub fn read_table(path: impl AsRef<Path>, specs: &[ColumnSpec]) -> Result<Table> {
     let path = path.as_ref();
+    use std::io::BufRead;
     let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    let mut reader = std::io::BufReader::with_capacity(1 << 20, file);
+    // Comment lines (`#`) are allowed before the header only.
+    let mut skipped = 0u64;
+    let mut skipped_bytes = 0u64;
+    loop {
+        let buf = reader.fill_buf().map_err(|e| Error::io(path, e))?;
+        if buf.first() != Some(&b'#') {
+            break;
+        }
+        let mut line = Vec::new();
+        reader
+            .read_until(b'\n', &mut line)
+            .map_err(|e| Error::io(path, e))?;
+        skipped += 1;
+        skipped_bytes += line.len() as u64;
+    }
     let mut rdr = csv::ReaderBuilder::new()
         .has_headers(true)
-        .comment(Some(b'#'))
         .trim(csv::Trim::All)
         .flexible(false)
         .buffer_capacity(1 << 20)
-        .from_reader(std::io::BufReader::with_capacity(1 << 20, file));
-    let header = rdr.byte_headers().map_err(|e| csv_error(path, e))?.clone();
+        .from_reader(reader);
+    let header = rdr
+        .byte_headers()
+        .map_err(|e| csv_error(path, skipped, e))?
+        .clone();
     if header.is_empty() {
         return Err(Error::file(path, "empty file: expected a CSV header line"));
     }
@@ -139,13 +158,21 @@ pub fn read_table(path: impl AsRef<Path>, specs: &[ColumnSpec]) -> Result<Table>
     let mut jumps = Vec::new();
     let mut n_rows = 0usize;
     let mut expected_line = 0u64;
+    // A record's own position points before any blank lines that precede
+    // it; the reader's position after it points past its line end. So the
+    // record's line is the latter minus one, except for a last line with no
+    // line end.
+    let file_len = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
+    let ends_with_newline = last_byte(path)? == Some(b'\n');
     loop {
         match rdr.read_byte_record(&mut record) {
             Ok(true) => {}
             Ok(false) => break,
-            Err(e) => return Err(csv_error(path, e)),
+            Err(e) => return Err(csv_error(path, skipped, e)),
         }
-        let line = record.position().map(|p| p.line()).unwrap_or(0);
+        let after = rdr.position();
+        let at_unterminated_end = skipped_bytes + after.byte() >= file_len && !ends_with_newline;
+        let line = skipped + after.line() - if at_unterminated_end { 0 } else { 1 };
         if n_rows == 0 {
             first_line = line;
         } else if line != expected_line {
@@ -191,12 +218,24 @@ pub fn read_table(path: impl AsRef<Path>, specs: &[ColumnSpec]) -> Result<Table>
     })
 }
 
+/// The file's last byte, if any.
+fn last_byte(path: &Path) -> Result<Option<u8>> {
+    use std::io::{Read, Seek, SeekFrom};
+    let mut f = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    if f.seek(SeekFrom::End(-1)).is_err() {
+        return Ok(None);
+    }
+    let mut b = [0u8; 1];
+    f.read_exact(&mut b).map_err(|e| Error::io(path, e))?;
+    Ok(Some(b[0]))
+}
+
 fn parse_f64(cell: &[u8]) -> Option<f64> {
     std::str::from_utf8(cell).ok()?.trim().parse::<f64>().ok()
 }
 
-fn csv_error(path: &Path, e: csv::Error) -> Error {
-    let line = e.position().map(|p| p.line());
+fn csv_error(path: &Path, skipped: u64, e: csv::Error) -> Error {
+    let line = e.position().map(|p| skipped + p.line());
     let msg = match e.kind() {
         csv::ErrorKind::UnequalLengths {
             expected_len, len, ..
@@ -225,7 +264,7 @@ mod tests {
 
     #[test]
     fn reads_aliases_and_reports_lines() {
-        let f = write("# made by hand\nt,x\n0,1\n# gap\n1,2\n2,3\n");
+        let f = write("# made by hand\n# two lines\nt,x\n0,1\n\n1,2\n2,3");
         let t = read_table(
             f.path(),
             &[
@@ -236,9 +275,9 @@ mod tests {
         .unwrap();
         assert_eq!(t.column(0), &[0.0, 1.0, 2.0]);
         assert_eq!(t.column(1), &[1.0, 2.0, 3.0]);
-        assert_eq!(t.line_of(0), 3);
-        assert_eq!(t.line_of(1), 5);
-        assert_eq!(t.line_of(2), 6);
+        assert_eq!(t.line_of(0), 4);
+        assert_eq!(t.line_of(1), 6);
+        assert_eq!(t.line_of(2), 7);
     }
 
     #[test]
