@@ -130,6 +130,11 @@ pub struct RestitutionConfig {
     /// depend on it.
     #[serde(default = "default_collapse_speed")]
     pub elastic_below_m_s: f64,
+    /// Velocity-dependent restitution (viscoelastic spheres, leading order
+    /// in the impact speed w): when set, e_pp and e_pw are the values at
+    /// this impact speed, and e(w) = 1 - (1 - e) (w / v_ref)^(1/5) (m/s).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub viscoelastic_v_ref_m_s: Option<f64>,
 }
 
 fn default_collapse_speed() -> f64 {
@@ -271,6 +276,7 @@ fn bannerman2011() -> Experiment {
             e_pp: 0.75,
             e_pw: 0.76,
             elastic_below_m_s: default_collapse_speed(),
+            viscoelastic_v_ref_m_s: None,
         },
         gravity_m_s2: [0.0; 3],
         initial: InitialConfig {
@@ -315,6 +321,7 @@ fn sack2013() -> Experiment {
             e_pp: 0.75,
             e_pw: 0.76,
             elastic_below_m_s: default_collapse_speed(),
+            viscoelastic_v_ref_m_s: None,
         },
         gravity_m_s2: [0.0; 3],
         initial: InitialConfig {
@@ -347,6 +354,7 @@ pub struct Overrides {
     pub e_pp: Option<f64>,
     pub e_pw: Option<f64>,
     pub elastic_below_m_s: Option<f64>,
+    pub viscoelastic_v_ref_m_s: Option<f64>,
     pub amplitude_m: Option<f64>,
     pub gravity_m_s2: Option<[f64; 3]>,
     pub duration_s: Option<f64>,
@@ -423,6 +431,9 @@ impl Experiment {
         set!(self.restitution.e_pp, o.e_pp);
         set!(self.restitution.e_pw, o.e_pw);
         set!(self.restitution.elastic_below_m_s, o.elastic_below_m_s);
+        if o.viscoelastic_v_ref_m_s.is_some() {
+            self.restitution.viscoelastic_v_ref_m_s = o.viscoelastic_v_ref_m_s;
+        }
         set!(self.gravity_m_s2, o.gravity_m_s2);
         set!(self.run.duration_s, o.duration_s);
         set!(self.run.sample_hz, o.sample_hz);
@@ -525,6 +536,9 @@ impl Experiment {
                 "restitution.elastic_below_m_s",
                 format!("must be a non-negative number, got {}", r.elastic_below_m_s),
             ));
+        }
+        if let Some(v) = r.viscoelastic_v_ref_m_s {
+            positive("restitution.viscoelastic_v_ref_m_s", v)?;
         }
         if self.gravity_m_s2.iter().any(|g| !g.is_finite()) {
             return Err(Error::param("gravity_m_s2", "must be three finite numbers"));

@@ -137,6 +137,7 @@ fn single_bead_matches_fine_step_reference() {
         e_pp: 0.75,
         e_pw,
         elastic_below_m_s: 0.0,
+        viscoelastic_v_ref_m_s: None,
         gravity_m_s2: [gx, 0.0, 0.0],
     };
     let mut eng = Engine::new(
@@ -386,5 +387,28 @@ fn box_length_scan_optimum_near_eq17() {
     assert!(
         (best - l_opt).abs() / l_opt < 0.15,
         "optimum {best} m vs Eq. 17 {l_opt} m"
+    );
+}
+
+/// Velocity-dependent (viscoelastic) restitution: slower impacts lose less,
+/// so with e given at 1 m/s the decay is slower than with that e constant,
+/// and the energy balance still closes.
+#[test]
+fn viscoelastic_restitution_balances_and_damps_less() {
+    let mut e = bannerman();
+    e.run.duration_s = 4.0;
+    let constant = run(&e);
+    e.restitution.viscoelastic_v_ref_m_s = Some(1.0);
+    let visco = run(&e);
+    let last = visco.energy.last().unwrap();
+    let lost = last.loss_pp_j + last.loss_end_walls_j + last.loss_side_walls_j;
+    let e0 = visco.energy[0].total_j;
+    assert!(((e0 - last.total_j) - lost).abs() < 1e-9 * e0);
+    // Impacts here are below 1 m/s, so e(w) > e and the damping is weaker.
+    assert!(
+        visco.summary.energy_fraction_final > constant.summary.energy_fraction_final,
+        "{} vs {}",
+        visco.summary.energy_fraction_final,
+        constant.summary.energy_fraction_final
     );
 }

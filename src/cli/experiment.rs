@@ -117,6 +117,9 @@ pub struct ExperimentArgs {
         help_heading = "Experiment overrides"
     )]
     pub elastic_below_m_s: Option<f64>,
+    /// Velocity-dependent restitution: e_pp and e_pw hold at this impact speed, e(w) = 1 - (1 - e)(w/v_ref)^(1/5) (m/s).
+    #[arg(long, value_name = "M_PER_S", help_heading = "Experiment overrides")]
+    pub viscoelastic_v_ref_m_s: Option<f64>,
     /// Release amplitude Delta0 (free decay), or drive amplitude X (shaker) (m).
     #[arg(
         long,
@@ -184,6 +187,7 @@ impl ExperimentArgs {
             e_pp: self.e_pp,
             e_pw: self.e_pw,
             elastic_below_m_s: self.elastic_below_m_s,
+            viscoelastic_v_ref_m_s: self.viscoelastic_v_ref_m_s,
             amplitude_m: self.amplitude_m,
             gravity_m_s2: self.gravity_m_s2,
             duration_s: self.duration_s,

@@ -29,6 +29,9 @@ pub struct Params {
     pub e_pw: f64,
     /// Collisions with a normal approach speed below this are elastic (m/s).
     pub elastic_below_m_s: f64,
+    /// Viscoelastic restitution: when set, e_pp and e_pw hold at this impact
+    /// speed and e(w) = 1 - (1 - e) (w / v_ref)^(1/5) elsewhere (m/s).
+    pub viscoelastic_v_ref_m_s: Option<f64>,
     pub gravity_m_s2: [f64; 3],
 }
 
@@ -315,9 +318,11 @@ impl Engine {
     #[inline]
     fn restitution(&self, e: f64, w: f64) -> f64 {
         if w < self.p.elastic_below_m_s {
-            1.0
-        } else {
-            e
+            return 1.0;
+        }
+        match self.p.viscoelastic_v_ref_m_s {
+            None => e,
+            Some(v_ref) => (1.0 - (1.0 - e) * (w / v_ref).powf(0.2)).clamp(0.0, 1.0),
         }
     }
 

@@ -186,6 +186,7 @@ pub fn simulate(exp: &Experiment, opts: &SimOptions) -> Result<SimRun> {
         e_pp: exp.restitution.e_pp,
         e_pw: exp.restitution.e_pw,
         elastic_below_m_s: exp.restitution.elastic_below_m_s,
+        viscoelastic_v_ref_m_s: exp.restitution.viscoelastic_v_ref_m_s,
         gravity_m_s2: exp.gravity_m_s2,
     };
     let fs = exp.run.sample_hz;
