@@ -220,3 +220,159 @@ pub fn write_scan(result: &ScanResult, dir: &Path) -> Result<()> {
     };
     crate::plot::save(dir.join("scan.png"), 800, 500, &chart)
 }
+
+/// One amplitude of a shaker scan.
+#[derive(Debug, Clone, Serialize)]
+pub struct AmplitudePoint {
+    pub amplitude_m: f64,
+    pub gamma: f64,
+    /// Efficiency from the collision losses (the truth).
+    pub efficiency_truth: f64,
+    /// Efficiency from the force and acceleration records, by the estimator
+    /// passed to [`scan_amplitude`].
+    pub efficiency_measured: Option<f64>,
+    pub power_truth_w: f64,
+    pub power_measured_w: Option<f64>,
+    pub events: u64,
+}
+
+/// A shaker amplitude scan (seed 004 Fig. 2).
+#[derive(Debug, Clone, Serialize)]
+pub struct AmplitudeScan {
+    pub points: Vec<AmplitudePoint>,
+    /// Amplitude of the highest truth efficiency (m).
+    pub peak_amplitude_m: Option<f64>,
+}
+
+/// What a power estimator reports for one simulated recording:
+/// (power in W, efficiency).
+pub type Measured = (f64, Option<f64>);
+
+/// Runs a driven experiment at each amplitude (in parallel), and measures
+/// each recording with `measure` (e.g. `gdamp::power`'s estimator).
+pub fn scan_amplitude(
+    exp: &Experiment,
+    amplitudes_m: &[f64],
+    progress: bool,
+    measure: &(dyn Fn(&super::ShakerRecord) -> Result<Measured> + Sync),
+) -> Result<AmplitudeScan> {
+    if exp.drive.is_none() {
+        return Err(Error::param("drive", "an amplitude scan needs a driven experiment (a [drive] section), e.g. --preset sack2013"));
+    }
+    let bar = progress.then(|| crate::progress::bar(amplitudes_m.len() as u64, "scan"));
+    let points: Vec<Result<AmplitudePoint>> = amplitudes_m
+        .par_iter()
+        .map(|&a| {
+            let mut e = exp.clone();
+            if let Some(d) = e.drive.as_mut() {
+                d.amplitude_m = a;
+            }
+            let r = simulate(&e, &SimOptions::default())?;
+            let rec = r
+                .shaker
+                .as_ref()
+                .ok_or_else(|| Error::invalid("driven run without records"))?;
+            let truth = rec
+                .truth
+                .clone()
+                .ok_or_else(|| Error::invalid("driven run without truth"))?;
+            let (p, eff) = measure(rec)?;
+            if let Some(b) = &bar {
+                b.inc(1);
+            }
+            Ok(AmplitudePoint {
+                amplitude_m: a,
+                gamma: truth.gamma,
+                efficiency_truth: truth.efficiency,
+                efficiency_measured: eff,
+                power_truth_w: truth.power_w,
+                power_measured_w: Some(p),
+                events: r.summary.events,
+            })
+        })
+        .collect();
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    let points = points.into_iter().collect::<Result<Vec<_>>>()?;
+    let peak = points
+        .iter()
+        .max_by(|a, b| a.efficiency_truth.total_cmp(&b.efficiency_truth))
+        .map(|p| p.amplitude_m);
+    Ok(AmplitudeScan {
+        points,
+        peak_amplitude_m: peak,
+    })
+}
+
+impl AmplitudeScan {
+    /// A plain-text table.
+    pub fn table(&self) -> String {
+        let mut s = String::from(
+            "amplitude_m   gamma   eff_truth  eff_measured  power_truth_w  power_measured_w\n",
+        );
+        for p in &self.points {
+            s.push_str(&format!(
+                "{:>11.4} {:>7.3} {:>11.4} {:>13} {:>14.5} {:>17}\n",
+                p.amplitude_m,
+                p.gamma,
+                p.efficiency_truth,
+                p.efficiency_measured
+                    .map(|e| format!("{e:.4}"))
+                    .unwrap_or_else(|| "-".into()),
+                p.power_truth_w,
+                p.power_measured_w
+                    .map(|e| format!("{e:.5}"))
+                    .unwrap_or_else(|| "-".into()),
+            ));
+        }
+        if let Some(a) = self.peak_amplitude_m {
+            s.push_str(&format!("efficiency peaks at A = {a:.4} m\n"));
+        }
+        s
+    }
+}
+
+/// Writes `amplitude_scan.csv` and `amplitude_scan.png` into `dir`.
+pub fn write_amplitude_scan(scan: &AmplitudeScan, dir: &Path) -> Result<()> {
+    crate::io::create_dir(dir)?;
+    super::output::write_csv(
+        &dir.join("amplitude_scan.csv"),
+        "amplitude_m,gamma,efficiency_truth,efficiency_measured,power_truth_w,power_measured_w",
+        scan.points.iter().map(|p| {
+            [
+                p.amplitude_m,
+                p.gamma,
+                p.efficiency_truth,
+                p.efficiency_measured.unwrap_or(f64::NAN),
+                p.power_truth_w,
+                p.power_measured_w.unwrap_or(f64::NAN),
+            ]
+        }),
+    )?;
+    let truth: Vec<(f64, f64)> = scan
+        .points
+        .iter()
+        .map(|p| (p.amplitude_m * 1e3, p.efficiency_truth))
+        .collect();
+    let measured: Vec<(f64, f64)> = scan
+        .points
+        .iter()
+        .filter_map(|p| p.efficiency_measured.map(|e| (p.amplitude_m * 1e3, e)))
+        .collect();
+    let chart = crate::plot::LineChart {
+        title: "Damping efficiency against drive amplitude".into(),
+        x_label: "amplitude A (mm)".into(),
+        y_label: "efficiency E / E_max".into(),
+        series: vec![
+            ("from collision losses (truth)".into(), 0, truth),
+            (
+                "from force and acceleration (gdamp power)".into(),
+                1,
+                measured,
+            ),
+        ],
+        markers: true,
+    };
+    crate::plot::save(dir.join("amplitude_scan.png"), 800, 500, &chart)
+}
