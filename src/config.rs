@@ -135,6 +135,17 @@ pub struct RestitutionConfig {
     /// this impact speed, and e(w) = 1 - (1 - e) (w / v_ref)^(1/5) (m/s).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub viscoelastic_v_ref_m_s: Option<f64>,
+    /// Tangential restitution beta in [-1, 1] (rough spheres with rotation,
+    /// the event-driven way of adding friction; the `particle-friction`
+    /// extension): the contact points' tangential relative velocity becomes
+    /// -beta times itself in bead-bead and bead-end-wall collisions.
+    /// -1 (default): smooth, frictionless; +1: perfectly rough. Side walls stay smooth.
+    #[serde(default = "default_beta")]
+    pub tangential: f64,
+}
+
+fn default_beta() -> f64 {
+    -1.0
 }
 
 fn default_collapse_speed() -> f64 {
@@ -277,6 +288,7 @@ fn bannerman2011() -> Experiment {
             e_pw: 0.76,
             elastic_below_m_s: default_collapse_speed(),
             viscoelastic_v_ref_m_s: None,
+            tangential: default_beta(),
         },
         gravity_m_s2: [0.0; 3],
         initial: InitialConfig {
@@ -322,6 +334,7 @@ fn sack2013() -> Experiment {
             e_pw: 0.76,
             elastic_below_m_s: default_collapse_speed(),
             viscoelastic_v_ref_m_s: None,
+            tangential: default_beta(),
         },
         gravity_m_s2: [0.0; 3],
         initial: InitialConfig {
@@ -355,6 +368,7 @@ pub struct Overrides {
     pub e_pw: Option<f64>,
     pub elastic_below_m_s: Option<f64>,
     pub viscoelastic_v_ref_m_s: Option<f64>,
+    pub tangential_restitution: Option<f64>,
     pub amplitude_m: Option<f64>,
     pub gravity_m_s2: Option<[f64; 3]>,
     pub duration_s: Option<f64>,
@@ -431,6 +445,7 @@ impl Experiment {
         set!(self.restitution.e_pp, o.e_pp);
         set!(self.restitution.e_pw, o.e_pw);
         set!(self.restitution.elastic_below_m_s, o.elastic_below_m_s);
+        set!(self.restitution.tangential, o.tangential_restitution);
         if o.viscoelastic_v_ref_m_s.is_some() {
             self.restitution.viscoelastic_v_ref_m_s = o.viscoelastic_v_ref_m_s;
         }
@@ -535,6 +550,12 @@ impl Experiment {
             return Err(Error::param(
                 "restitution.elastic_below_m_s",
                 format!("must be a non-negative number, got {}", r.elastic_below_m_s),
+            ));
+        }
+        if !(-1.0..=1.0).contains(&r.tangential) {
+            return Err(Error::param(
+                "restitution.tangential",
+                format!("must lie in [-1, 1], got {}", r.tangential),
             ));
         }
         if let Some(v) = r.viscoelastic_v_ref_m_s {

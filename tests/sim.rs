@@ -138,6 +138,7 @@ fn single_bead_matches_fine_step_reference() {
         e_pw,
         elastic_below_m_s: 0.0,
         viscoelastic_v_ref_m_s: None,
+        beta: -1.0,
         gravity_m_s2: [gx, 0.0, 0.0],
     };
     let mut eng = Engine::new(
@@ -410,5 +411,42 @@ fn viscoelastic_restitution_balances_and_damps_less() {
         "{} vs {}",
         visco.summary.energy_fraction_final,
         constant.summary.energy_fraction_final
+    );
+}
+
+/// Rough spheres: perfectly rough (beta = 1) elastic collisions conserve
+/// translational plus rotational energy; partly rough ones close the balance
+/// and dissipate more than smooth ones.
+#[test]
+fn rough_spheres_conserve_and_balance() {
+    let mut e = bannerman();
+    e.run.duration_s = 5.0;
+    e.initial.arrangement = Arrangement::Spread;
+    e.restitution.e_pp = 1.0;
+    e.restitution.e_pw = 1.0;
+    e.restitution.tangential = 1.0;
+    let r = run(&e);
+    let e0 = r.energy[0].total_j;
+    let worst = r
+        .energy
+        .iter()
+        .map(|row| ((row.total_j - e0) / e0).abs())
+        .fold(0.0, f64::max);
+    assert!(worst < 1e-9, "energy drift {worst:e}");
+
+    let mut e = bannerman();
+    e.run.duration_s = 4.0;
+    let smooth = run(&e).summary.energy_fraction_final;
+    e.restitution.tangential = 0.0;
+    let r = run(&e);
+    let last = r.energy.last().unwrap();
+    let lost = last.loss_pp_j + last.loss_end_walls_j + last.loss_side_walls_j;
+    let e0 = r.energy[0].total_j;
+    assert!(((e0 - last.total_j) - lost).abs() < 1e-9 * e0);
+    assert!(r.summary.max_overlap_m < 1e-9);
+    assert!(
+        r.summary.energy_fraction_final < smooth,
+        "rough {} vs smooth {smooth}",
+        r.summary.energy_fraction_final
     );
 }

@@ -120,6 +120,14 @@ pub struct ExperimentArgs {
     /// Velocity-dependent restitution: e_pp and e_pw hold at this impact speed, e(w) = 1 - (1 - e)(w/v_ref)^(1/5) (m/s).
     #[arg(long, value_name = "M_PER_S", help_heading = "Experiment overrides")]
     pub viscoelastic_v_ref_m_s: Option<f64>,
+    /// Tangential restitution beta in [-1, 1]: -1 smooth (default), +1 perfectly rough (rough spheres with rotation).
+    #[arg(
+        long,
+        allow_negative_numbers = true,
+        value_name = "BETA",
+        help_heading = "Experiment overrides"
+    )]
+    pub tangential_restitution: Option<f64>,
     /// Release amplitude Delta0 (free decay), or drive amplitude X (shaker) (m).
     #[arg(
         long,
@@ -188,6 +196,7 @@ impl ExperimentArgs {
             e_pw: self.e_pw,
             elastic_below_m_s: self.elastic_below_m_s,
             viscoelastic_v_ref_m_s: self.viscoelastic_v_ref_m_s,
+            tangential_restitution: self.tangential_restitution,
             amplitude_m: self.amplitude_m,
             gravity_m_s2: self.gravity_m_s2,
             duration_s: self.duration_s,

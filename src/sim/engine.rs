@@ -33,6 +33,10 @@ pub struct Params {
     /// speed and e(w) = 1 - (1 - e) (w / v_ref)^(1/5) elsewhere (m/s).
     pub viscoelastic_v_ref_m_s: Option<f64>,
     pub gravity_m_s2: [f64; 3],
+    /// Tangential restitution beta in [-1, 1] for bead-bead and bead-end-wall
+    /// contacts: the tangential contact velocity becomes -beta times itself.
+    /// -1: smooth spheres (no friction, no spin); +1: perfectly rough.
+    pub beta: f64,
 }
 
 /// Cumulative collision losses by class (J), as in seed 000 Fig. 7.
@@ -53,8 +57,22 @@ impl Losses {
 struct Bead {
     r: [f64; 3],
     v: [f64; 3],
+    /// Angular velocity (rad/s); changes only in rough collisions.
+    w: [f64; 3],
     t: f64,
     ver: u32,
+}
+
+/// Moment of inertia of a solid sphere, I = Q m R^2.
+pub const INERTIA_Q: f64 = 0.4;
+
+#[inline]
+fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
 }
 
 const SIDE_WALL: u32 = u32::MAX - 16;
@@ -148,6 +166,7 @@ pub struct Engine {
 pub struct BeadState {
     pub r_m: [f64; 3],
     pub v_m_s: [f64; 3],
+    pub w_rad_s: [f64; 3],
 }
 
 impl Engine {
@@ -167,6 +186,7 @@ impl Engine {
             .map(|&r| Bead {
                 r,
                 v: [0.0; 3],
+                w: [0.0; 3],
                 t: 0.0,
                 ver: 0,
             })
@@ -229,7 +249,11 @@ impl Engine {
             r[a] = b.r[a] + dt * (b.v[a] + 0.5 * g[a] * dt);
             v[a] = b.v[a] + g[a] * dt;
         }
-        BeadState { r_m: r, v_m_s: v }
+        BeadState {
+            r_m: r,
+            v_m_s: v,
+            w_rad_s: b.w,
+        }
     }
 
     /// Moves bead `i`'s reference to time `t`.
@@ -344,6 +368,9 @@ impl Engine {
                 self.beads[j].v[a] += dv * n[a];
             }
             self.losses.pp_j += 0.25 * self.p.bead_mass_kg * (1.0 - e * e) * w * w;
+            if self.p.beta > -1.0 {
+                self.rough_pair(i, j, n, bi, bj, w);
+            }
         }
         self.beads[i].ver = self.beads[i].ver.wrapping_add(1);
         self.beads[j].ver = self.beads[j].ver.wrapping_add(1);
@@ -352,6 +379,58 @@ impl Engine {
             self.predict_pair_side(k);
             self.predict_end(k);
         }
+    }
+
+    /// The tangential part of a rough bead-bead collision (equal spheres of
+    /// radius R, I = q m R^2): the contact points' relative tangential velocity
+    /// u_t becomes -beta u_t through an impulse J_t = -(1+beta) q m u_t / (2(1+q))
+    /// on bead i (and -J_t on j), which also spins both.
+    fn rough_pair(&mut self, i: usize, j: usize, n: [f64; 3], bi: Bead, bj: Bead, w_n: f64) {
+        let r = 0.5 * self.p.diameter_m;
+        let q = INERTIA_Q;
+        let m = self.p.bead_mass_kg;
+        let spin = cross([bi.w[0] + bj.w[0], bi.w[1] + bj.w[1], bi.w[2] + bj.w[2]], n);
+        let mut ut = [0.0; 3];
+        for a in 0..3 {
+            // u = v_i - v_j + R (w_i + w_j) x n; tangential part (normal part is w_n n).
+            ut[a] = bi.v[a] - bj.v[a] + r * spin[a] - w_n * n[a];
+        }
+        let k = -(1.0 + self.p.beta) * q * m / (2.0 * (1.0 + q));
+        let jt = [k * ut[0], k * ut[1], k * ut[2]];
+        let torque = cross(n, jt);
+        let dw = r / (q * m * r * r);
+        for a in 0..3 {
+            self.beads[i].v[a] += jt[a] / m;
+            self.beads[j].v[a] -= jt[a] / m;
+            self.beads[i].w[a] += dw * torque[a];
+            self.beads[j].w[a] += dw * torque[a];
+        }
+        let ut2 = ut[0] * ut[0] + ut[1] * ut[1] + ut[2] * ut[2];
+        let m_t = q * m / (2.0 * (1.0 + q));
+        self.losses.pp_j += 0.5 * m_t * (1.0 - self.p.beta * self.p.beta) * ut2;
+    }
+
+    /// The tangential part of a rough bead-end-wall collision; `n` is the
+    /// outward normal (towards the wall). The wall has no tangential velocity.
+    fn rough_wall(&mut self, i: usize, n: [f64; 3]) {
+        let r = 0.5 * self.p.diameter_m;
+        let q = INERTIA_Q;
+        let m = self.p.bead_mass_kg;
+        let b = self.beads[i];
+        let spin = cross(b.w, n);
+        // Tangential velocity of the contact point: (v + R w x n) without its x part.
+        let ut = [0.0, b.v[1] + r * spin[1], b.v[2] + r * spin[2]];
+        let k = -(1.0 + self.p.beta) * q * m / (1.0 + q);
+        let jt = [0.0, k * ut[1], k * ut[2]];
+        let torque = cross(n, jt);
+        let dw = r / (q * m * r * r);
+        for a in 0..3 {
+            self.beads[i].v[a] += jt[a] / m;
+            self.beads[i].w[a] += dw * torque[a];
+        }
+        let m_t = q * m / (1.0 + q);
+        self.losses.end_walls_j +=
+            0.5 * m_t * (1.0 - self.p.beta * self.p.beta) * (ut[1] * ut[1] + ut[2] * ut[2]);
     }
 
     fn side_wall_collision(&mut self, i: usize, axis: usize, plus: bool, t: f64) {
@@ -389,6 +468,9 @@ impl Engine {
         let sign = if plus { -1.0 } else { 1.0 };
         let impulse = sign * (1.0 + e) * mu * w; // on the bead, along x
         self.beads[i].v[0] += impulse / m;
+        if self.p.beta > -1.0 {
+            self.rough_wall(i, [if plus { 1.0 } else { -1.0 }, 0.0, 0.0]);
+        }
         self.beads[i].ver = self.beads[i].ver.wrapping_add(1);
         self.losses.end_walls_j += 0.5 * mu * (1.0 - e * e) * w * w;
         self.wall_work_j += impulse * bs.v_m_s;

@@ -187,6 +187,7 @@ pub fn simulate(exp: &Experiment, opts: &SimOptions) -> Result<SimRun> {
         e_pw: exp.restitution.e_pw,
         elastic_below_m_s: exp.restitution.elastic_below_m_s,
         viscoelastic_v_ref_m_s: exp.restitution.viscoelastic_v_ref_m_s,
+        beta: exp.restitution.tangential,
         gravity_m_s2: exp.gravity_m_s2,
     };
     let fs = exp.run.sample_hz;
@@ -395,6 +396,7 @@ impl Recorder {
         let p = e.params();
         let m = p.bead_mass_kg;
         let g = p.gravity_m_s2;
+        let inertia = engine::INERTIA_Q * m * (0.5 * p.diameter_m).powi(2);
         let bs = e.motion.at(t);
         let n = e.n();
         let (mut sx, mut sv, mut ke, mut pe_g, mut px) = (0.0, 0.0, 0.0, 0.0, 0.0);
@@ -403,7 +405,10 @@ impl Recorder {
             sx += s.r_m[0];
             sv += s.v_m_s[0];
             px += m * s.v_m_s[0];
-            ke += 0.5 * m * (s.v_m_s[0].powi(2) + s.v_m_s[1].powi(2) + s.v_m_s[2].powi(2));
+            ke += 0.5 * m * (s.v_m_s[0].powi(2) + s.v_m_s[1].powi(2) + s.v_m_s[2].powi(2))
+                + 0.5
+                    * inertia
+                    * (s.w_rad_s[0].powi(2) + s.w_rad_s[1].powi(2) + s.w_rad_s[2].powi(2));
             pe_g -= m * (g[0] * s.r_m[0] + g[1] * s.r_m[1] + g[2] * s.r_m[2]);
             if self.record_particles {
                 self.particles.push(ParticleRow {
