@@ -39,6 +39,10 @@ pub struct ScanResult {
     /// Length with the shortest mean 95 % time (m).
     pub best_box_length_m: Option<f64>,
     pub duration_s: f64,
+    /// Seed 000 Eq. 17, L_opt = pi Delta0 sqrt(M / (M + N m)) + sigma_layer,
+    /// with sigma_layer taken as two bead diameters (seed 000's 19.7 mm for
+    /// 10 mm beads); `None` for a driven experiment.
+    pub l_opt_eq17_m: Option<f64>,
 }
 
 /// Parses `FROM:TO:STEP` into the values FROM, FROM+STEP, ... <= TO.
@@ -146,10 +150,17 @@ pub fn scan_box_length(
         .filter_map(|p| p.t_loss_95_s.map(|t| (p.box_length_m, t)))
         .min_by(|a, b| a.1.total_cmp(&b.1))
         .map(|(l, _)| l);
+    let l_opt = exp.drive.is_none().then(|| {
+        std::f64::consts::PI
+            * exp.initial.amplitude_m
+            * (exp.container.mass_kg / exp.total_mass_kg()).sqrt()
+            + 2.0 * exp.particles.diameter_m
+    });
     Ok(ScanResult {
         points,
         best_box_length_m: best,
         duration_s: exp.run.duration_s,
+        l_opt_eq17_m: l_opt,
     })
 }
 
@@ -211,11 +222,27 @@ pub fn write_scan(result: &ScanResult, dir: &Path) -> Result<()> {
         .iter()
         .filter_map(|p| p.t_loss_95_s.map(|t| (p.box_length_m * 1000.0, t)))
         .collect();
+    let mut series = vec![("ensemble mean".into(), 0, pts.clone())];
+    if let Some(l) = result.l_opt_eq17_m {
+        let (lo, hi) = pts.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |a, p| {
+            (a.0.min(p.1), a.1.max(p.1))
+        });
+        if lo.is_finite() {
+            series.push((
+                format!(
+                    "Eq. 17 L_opt = {:.0} mm (sigma_layer = 2 diameters)",
+                    l * 1e3
+                ),
+                1,
+                vec![(l * 1e3, lo), (l * 1e3, hi)],
+            ));
+        }
+    }
     let chart = crate::plot::LineChart {
         title: "Time to dissipate 95 % of the energy".into(),
         x_label: "box length L (mm)".into(),
         y_label: "t95 (s)".into(),
-        series: vec![("ensemble mean".into(), 0, pts)],
+        series,
         markers: true,
     };
     crate::plot::save(dir.join("scan.png"), 800, 500, &chart)
