@@ -507,21 +507,22 @@ impl Engine {
         let sigma = self.p.diameter_m;
         let mut best = f64::INFINITY;
         let mut partner = u32::MAX;
+        let g = self.p.gravity_m_s2;
+        let beads = &self.beads;
         let mut consider = |j: usize| {
             if j == i {
                 return;
             }
-            let bj = self.bead_at(j, t0);
-            let dr = [
-                bj.r_m[0] - bi.r_m[0],
-                bj.r_m[1] - bi.r_m[1],
-                bj.r_m[2] - bi.r_m[2],
-            ];
-            let dv = [
-                bj.v_m_s[0] - bi.v_m_s[0],
-                bj.v_m_s[1] - bi.v_m_s[1],
-                bj.v_m_s[2] - bi.v_m_s[2],
-            ];
+            // Bead j at t0, relative to bead i (gravity moves both alike).
+            let b = &beads[j];
+            let dt = t0 - b.t;
+            let mut dr = [0.0; 3];
+            let mut dv = [0.0; 3];
+            for a in 0..3 {
+                let v = b.v[a] + g[a] * dt;
+                dr[a] = b.r[a] + dt * (b.v[a] + 0.5 * g[a] * dt) - bi.r_m[a];
+                dv[a] = v - bi.v_m_s[a];
+            }
             if let Some(tau) = pair_time(dr, dv, sigma) {
                 if tau < best {
                     best = tau;
