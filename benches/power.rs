@@ -19,8 +19,18 @@ fn write_record(dir: &std::path::Path, n: usize, fs: f64, fd: f64) {
         let t = i as f64 / fs;
         let x = 2e-3;
         let pulse = if (t * fd).fract() < 0.05 { 5.0 } else { 0.0 };
-        writeln!(f, "{t:.9},{:.7e}", 4.0 * x * w * (w * t).cos() + pulse + 0.001 * ((i * 7919) % 101) as f64).unwrap();
-        writeln!(a, "{t:.9},{:.7e}", -x * w * w * (w * t).sin() + 0.01 * ((i * 104729) % 97) as f64).unwrap();
+        writeln!(
+            f,
+            "{t:.9},{:.7e}",
+            4.0 * x * w * (w * t).cos() + pulse + 0.001 * ((i * 7919) % 101) as f64
+        )
+        .unwrap();
+        writeln!(
+            a,
+            "{t:.9},{:.7e}",
+            -x * w * w * (w * t).sin() + 0.01 * ((i * 104729) % 97) as f64
+        )
+        .unwrap();
     }
 }
 
@@ -29,14 +39,30 @@ fn bench(c: &mut Criterion) {
     write_record(dir.path(), 200_000, 40_000.0, 23.7);
     let (fp, ap) = (dir.path().join("force.csv"), dir.path().join("accel.csv"));
     let mut g = c.benchmark_group("power_5s_40khz");
-    g.sample_size(10).warm_up_time(Duration::from_millis(500)).measurement_time(Duration::from_secs(4));
-    g.bench_function("parse_both_files", |b| b.iter(|| read_recording(&fp, Some(&ap), None).unwrap()));
+    g.sample_size(10)
+        .warm_up_time(Duration::from_millis(500))
+        .measurement_time(Duration::from_secs(4));
+    g.bench_function("parse_both_files", |b| {
+        b.iter(|| read_recording(&fp, Some(&ap), None).unwrap())
+    });
     let (f, a) = read_recording(&fp, Some(&ap), None).unwrap();
-    g.bench_function("analyse_harmonics", |b| b.iter(|| estimate_power(&f, &a, &PowerOptions::default()).unwrap()));
-    let given = PowerOptions { drive_hz: Some(23.7), ..Default::default() };
-    g.bench_function("analyse_harmonics_given_drive", |b| b.iter(|| estimate_power(&f, &a, &given).unwrap()));
-    let all = PowerOptions { all_bins: true, ..Default::default() };
-    g.bench_function("analyse_all_bins", |b| b.iter(|| estimate_power(&f, &a, &all).unwrap()));
+    g.bench_function("analyse_harmonics", |b| {
+        b.iter(|| estimate_power(&f, &a, &PowerOptions::default()).unwrap())
+    });
+    let given = PowerOptions {
+        drive_hz: Some(23.7),
+        ..Default::default()
+    };
+    g.bench_function("analyse_harmonics_given_drive", |b| {
+        b.iter(|| estimate_power(&f, &a, &given).unwrap())
+    });
+    let all = PowerOptions {
+        all_bins: true,
+        ..Default::default()
+    };
+    g.bench_function("analyse_all_bins", |b| {
+        b.iter(|| estimate_power(&f, &a, &all).unwrap())
+    });
     g.finish();
 }
 

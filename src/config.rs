@@ -52,6 +52,54 @@ pub struct Experiment {
     /// How a camera films the run (used by `render`).
     #[serde(default)]
     pub camera: CameraConfig,
+    /// The force and acceleration sensors of a driven run.
+    #[serde(default)]
+    pub sensors: SensorsConfig,
+}
+
+/// One sensor channel's imperfections (see `render::sensors`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ChannelConfig {
+    /// Standard deviation of white Gaussian noise, in the channel's unit.
+    pub noise_std: f64,
+    /// ADC resolution in bits (none: no quantisation).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub quantisation_bits: Option<u32>,
+    /// ADC full scale, channel units: codes span -full_scale..+full_scale.
+    pub full_scale: f64,
+    /// Delay of this channel (s); positive: late.
+    pub lag_s: f64,
+    /// First-order high-pass cut-off (IEPE coupling), Hz.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub highpass_hz: Option<f64>,
+    /// An additive tone (e.g. the shaker's cooling fan): frequency (Hz).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tone_hz: Option<f64>,
+    /// The tone's amplitude, channel units.
+    pub tone_amplitude: f64,
+}
+
+impl Default for ChannelConfig {
+    fn default() -> Self {
+        ChannelConfig {
+            noise_std: 0.0,
+            quantisation_bits: None,
+            full_scale: 100.0,
+            lag_s: 0.0,
+            highpass_hz: None,
+            tone_hz: None,
+            tone_amplitude: 0.0,
+        }
+    }
+}
+
+/// The force transducer (N) and the accelerometer (m/s^2).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SensorsConfig {
+    pub force: ChannelConfig,
+    pub accel: ChannelConfig,
 }
 
 /// The box (container). Lengths are inner dimensions.
@@ -298,6 +346,7 @@ fn bannerman2011() -> Experiment {
         },
         run: RunConfig::default(),
         camera: CameraConfig::default(),
+        sensors: SensorsConfig::default(),
     }
 }
 
@@ -348,6 +397,7 @@ fn sack2013() -> Experiment {
             seed: 1,
         },
         camera: CameraConfig::default(),
+        sensors: SensorsConfig::default(),
     }
 }
 

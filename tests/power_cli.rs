@@ -7,7 +7,10 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 fn gdamp(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_gdamp")).args(args).output().expect("run gdamp")
+    Command::new(env!("CARGO_BIN_EXE_gdamp"))
+        .args(args)
+        .output()
+        .expect("run gdamp")
 }
 
 fn stderr(o: &Output) -> String {
@@ -17,7 +20,10 @@ fn stderr(o: &Output) -> String {
 /// Writes a viscous-damper record: `fs` Hz, `n` samples, drive `fd` Hz.
 fn write_pair(dir: &Path, fs: f64, n: usize, fd: f64) -> (PathBuf, PathBuf) {
     let w = 2.0 * PI * fd;
-    let (mut f, mut a) = (String::from("t_s,force_n\n"), String::from("t_s,accel_m_s2\n"));
+    let (mut f, mut a) = (
+        String::from("t_s,force_n\n"),
+        String::from("t_s,accel_m_s2\n"),
+    );
     for i in 0..n {
         let t = i as f64 / fs;
         writeln!(f, "{t},{}", 5.0 * 1e-3 * w * (w * t).cos()).unwrap();
@@ -34,7 +40,10 @@ fn expect_bad(force: &Path, accel: &Path, named: &Path, what: &str) {
     let err = stderr(&o);
     assert_eq!(o.status.code(), Some(2), "{what}: {err}");
     let name = named.file_name().unwrap().to_str().unwrap();
-    assert!(err.contains(name), "{what}: message does not name {name}: {err}");
+    assert!(
+        err.contains(name),
+        "{what}: message does not name {name}: {err}"
+    );
     assert!(!err.contains("panicked"), "{what}: {err}");
 }
 
@@ -91,7 +100,15 @@ fn single_file_with_columns() {
     }
     let p = d.path().join("both.csv");
     std::fs::write(&p, s).unwrap();
-    let o = gdamp(&["power", p.to_str().unwrap(), "--columns", "time,f,acc", "--json", "--drive-hz", "15"]);
+    let o = gdamp(&[
+        "power",
+        p.to_str().unwrap(),
+        "--columns",
+        "time,f,acc",
+        "--json",
+        "--drive-hz",
+        "15",
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     let truth = 2.0 * 1.0 / 2.0;
@@ -114,7 +131,10 @@ fn bad_inputs_exit_2_naming_the_file() {
     let empty = put("empty.csv", "");
     expect_bad(&f, &empty, &empty, "empty file");
 
-    let missing = put("missing.csv", &good_a.replacen("accel_m_s2", "acceleration", 1));
+    let missing = put(
+        "missing.csv",
+        &good_a.replacen("accel_m_s2", "acceleration", 1),
+    );
     expect_bad(&f, &missing, &missing, "missing column");
 
     let mut lines: Vec<String> = good_f.lines().map(String::from).collect();
@@ -142,14 +162,30 @@ fn bad_inputs_exit_2_naming_the_file() {
 
     let short = tempfile::tempdir().unwrap();
     let (fs_, as_) = write_pair(short.path(), 2000.0, 150, 21.3); // 1.6 periods
-    let o = gdamp(&["power", fs_.to_str().unwrap(), as_.to_str().unwrap(), "--drive-hz", "21.3"]);
+    let o = gdamp(&[
+        "power",
+        fs_.to_str().unwrap(),
+        as_.to_str().unwrap(),
+        "--drive-hz",
+        "21.3",
+    ]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-    assert!(stderr(&o).contains("accel.csv") && stderr(&o).contains("too short"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("accel.csv") && stderr(&o).contains("too short"),
+        "{}",
+        stderr(&o)
+    );
 
     let silent: String = good_a
         .lines()
         .enumerate()
-        .map(|(i, l)| if i == 0 { l.to_string() } else { format!("{},0.5", l.split(',').next().unwrap()) })
+        .map(|(i, l)| {
+            if i == 0 {
+                l.to_string()
+            } else {
+                format!("{},0.5", l.split(',').next().unwrap())
+            }
+        })
         .collect::<Vec<_>>()
         .join("\n");
     let silent = put("silent.csv", &(silent + "\n"));
@@ -164,7 +200,11 @@ fn bad_inputs_exit_2_naming_the_file() {
     let jitter = put("jitter.csv", &(lines.join("\n") + "\n"));
     expect_bad(&f, &jitter, &jitter, "non-uniform sampling");
     let o = gdamp(&["power", f.to_str().unwrap(), jitter.to_str().unwrap()]);
-    assert!(stderr(&o).contains("non-uniform") && stderr(&o).contains(":41:"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("non-uniform") && stderr(&o).contains(":41:"),
+        "{}",
+        stderr(&o)
+    );
 }
 
 #[test]
@@ -175,7 +215,11 @@ fn batch_writes_sorted_map_and_reports_failures_with_exit_1() {
         std::fs::create_dir(&sub).unwrap();
         write_pair(&sub, 4000.0, 4567, fd);
         if let Some(m) = mp {
-            std::fs::write(sub.join("meta.toml"), format!("particle_mass_kg = {m}\nfreq_hz = {fd}\namplitude_m = 0.001\n")).unwrap();
+            std::fs::write(
+                sub.join("meta.toml"),
+                format!("particle_mass_kg = {m}\nfreq_hz = {fd}\namplitude_m = 0.001\n"),
+            )
+            .unwrap();
         }
     }
     let bad = d.path().join("c_broken");
@@ -184,12 +228,25 @@ fn batch_writes_sorted_map_and_reports_failures_with_exit_1() {
     std::fs::write(bad.join("accel.csv"), "t_s,accel_m_s2\n").unwrap();
     let o = gdamp(&["power", "--batch", d.path().to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
-    assert!(stderr(&o).contains("c_broken") && stderr(&o).contains("1 of 3"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("c_broken") && stderr(&o).contains("1 of 3"),
+        "{}",
+        stderr(&o)
+    );
     let map = std::fs::read_to_string(d.path().join("map.csv")).unwrap();
     let lines: Vec<&str> = map.lines().collect();
-    assert!(lines[0].starts_with("drive_hz,gamma,power_w,energy_per_cycle_j,efficiency,"), "{}", lines[0]);
+    assert!(
+        lines[0].starts_with("drive_hz,gamma,power_w,energy_per_cycle_j,efficiency,"),
+        "{}",
+        lines[0]
+    );
     assert_eq!(lines.len(), 4);
-    assert!(lines[1].contains("a_20hz,ok") && lines[2].contains("b_40hz,ok") && lines[3].contains("c_broken,failed"), "{map}");
+    assert!(
+        lines[1].contains("a_20hz,ok")
+            && lines[2].contains("b_40hz,ok")
+            && lines[3].contains("c_broken,failed"),
+        "{map}"
+    );
     let drive: f64 = lines[2].split(',').next().unwrap().parse().unwrap();
     assert!((drive - 40.0).abs() < 1e-6);
     let eff: f64 = lines[2].split(',').nth(4).unwrap().parse().unwrap();
@@ -200,5 +257,8 @@ fn batch_writes_sorted_map_and_reports_failures_with_exit_1() {
     assert!(d.path().join("map.png").exists());
     // Deterministic: a second run writes the same map.
     let _ = gdamp(&["power", "--batch", d.path().to_str().unwrap()]);
-    assert_eq!(std::fs::read_to_string(d.path().join("map.csv")).unwrap(), map);
+    assert_eq!(
+        std::fs::read_to_string(d.path().join("map.csv")).unwrap(),
+        map
+    );
 }

@@ -17,9 +17,20 @@ fn sack2013_power_matches_collision_loss_truth() {
     let f = Signal::new(rec.t_s[0], dt, rec.force_n.clone());
     let a = Signal::new(rec.t_s[0], dt, rec.accel_m_s2.clone());
     let mass = e.particles.mass_kg * e.particles.n as f64;
-    let base = PowerOptions { particle_mass_kg: Some(mass), ..Default::default() };
+    let base = PowerOptions {
+        particle_mass_kg: Some(mass),
+        ..Default::default()
+    };
     let taper = estimate_power(&f, &a, &base).unwrap();
-    let uniform = estimate_power(&f, &a, &PowerOptions { window: Window::Periods, ..base.clone() }).unwrap();
+    let uniform = estimate_power(
+        &f,
+        &a,
+        &PowerOptions {
+            window: Window::Periods,
+            ..base.clone()
+        },
+    )
+    .unwrap();
     let rel = |p: f64| (p - truth.power_w) / truth.power_w;
     println!(
         "truth {:.6} W (input {:.6}), {} periods; taper {:.6} ({:+.2e}, std {:.1e}), periods {:.6} ({:+.2e})",
@@ -35,11 +46,19 @@ fn sack2013_power_matches_collision_loss_truth() {
     assert_eq!(uniform.cycles_used, truth.periods);
     assert!((taper.drive_hz - truth.drive_hz).abs() < 1e-4 * truth.drive_hz);
     // The uniform window averages the same periods as the truth.
-    assert!(rel(uniform.power_w).abs() < 0.01, "uniform {}", rel(uniform.power_w));
+    assert!(
+        rel(uniform.power_w).abs() < 0.01,
+        "uniform {}",
+        rel(uniform.power_w)
+    );
     assert!(((uniform.power_w - truth.input_power_w) / truth.input_power_w).abs() < 1e-3);
     // The sin^4 taper weights the middle periods more: agreement within 1 %
     // and within 2 of its own standard deviations.
-    assert!(rel(taper.power_w).abs() < 0.01, "taper {}", rel(taper.power_w));
+    assert!(
+        rel(taper.power_w).abs() < 0.01,
+        "taper {}",
+        rel(taper.power_w)
+    );
     assert!((taper.power_w - truth.power_w).abs() < 2.0 * taper.power_std_w.unwrap());
     assert!((uniform.efficiency.unwrap() - truth.efficiency).abs() < 0.01 * truth.efficiency);
     assert!((uniform.gamma - truth.gamma).abs() < 2e-3 * truth.gamma);

@@ -122,14 +122,22 @@ pub fn run(args: Cmd) -> anyhow::Result<()> {
         if report.failed > 0 {
             return Err(crate::ExitStatus(
                 1,
-                format!("{} of {} recordings failed", report.failed, report.rows.len()),
+                format!(
+                    "{} of {} recordings failed",
+                    report.failed,
+                    report.rows.len()
+                ),
             )
             .into());
         }
         return Ok(());
     }
-    let force_path = args.force.as_deref().ok_or_else(|| anyhow::anyhow!("expected FORCE.csv"))?;
-    let (force, accel) = power::read_recording(force_path, args.accel.as_deref(), args.columns.as_ref())?;
+    let force_path = args
+        .force
+        .as_deref()
+        .ok_or_else(|| anyhow::anyhow!("expected FORCE.csv"))?;
+    let (force, accel) =
+        power::read_recording(force_path, args.accel.as_deref(), args.columns.as_ref())?;
     let report = power::estimate_power(&force, &accel, &opts)?;
     if let Some(plot) = &args.plot {
         power::plot_power(plot, &force, &accel, &report, &opts)?;
@@ -144,18 +152,39 @@ pub fn run(args: Cmd) -> anyhow::Result<()> {
 
 fn print_table(r: &PowerReport) {
     let opt = |v: Option<f64>| v.map(|x| format!("{x:.6e}")).unwrap_or_else(|| "-".into());
-    println!("drive_hz                  {:.9} ({})", r.drive_hz, r.drive_source);
-    println!("cycles_used               {} ({} samples at {} Hz)", r.cycles_used, r.samples_used, r.sample_hz);
+    println!(
+        "drive_hz                  {:.9} ({})",
+        r.drive_hz, r.drive_source
+    );
+    println!(
+        "cycles_used               {} ({} samples at {} Hz)",
+        r.cycles_used, r.samples_used, r.sample_hz
+    );
     println!("power_w                   {:.6e} ({})", r.power_w, r.method);
     println!("power_std_w               {}", opt(r.power_std_w));
     println!("energy_per_cycle_j        {:.6e}", r.energy_per_cycle_j);
-    println!("displacement_amplitude_m  {:.6e}", r.displacement_amplitude_m);
+    println!(
+        "displacement_amplitude_m  {:.6e}",
+        r.displacement_amplitude_m
+    );
     println!("velocity_amplitude_m_s    {:.6e}", r.velocity_amplitude_m_s);
     println!("gamma                     {:.6}", r.gamma);
-    println!("efficiency                {}", r.efficiency.map(|e| format!("{e:.6}")).unwrap_or_else(|| "-".into()));
+    println!(
+        "efficiency                {}",
+        r.efficiency
+            .map(|e| format!("{e:.6}"))
+            .unwrap_or_else(|| "-".into())
+    );
     println!();
-    println!("   k     freq_hz   force_amp_n  velocity_amp_m_s  phase_deg       power_w   power_std_w");
-    let total = r.harmonics.iter().map(|h| h.power_w.abs()).sum::<f64>().max(f64::MIN_POSITIVE);
+    println!(
+        "   k     freq_hz   force_amp_n  velocity_amp_m_s  phase_deg       power_w   power_std_w"
+    );
+    let total = r
+        .harmonics
+        .iter()
+        .map(|h| h.power_w.abs())
+        .sum::<f64>()
+        .max(f64::MIN_POSITIVE);
     let mut shown = 0;
     for h in &r.harmonics {
         if h.k <= 5 || h.power_w.abs() > 0.01 * total {
@@ -173,6 +202,9 @@ fn print_table(r: &PowerReport) {
         }
     }
     if shown < r.harmonics.len() {
-        println!("({} more harmonics below 1 % of the power; --json lists all)", r.harmonics.len() - shown);
+        println!(
+            "({} more harmonics below 1 % of the power; --json lists all)",
+            r.harmonics.len() - shown
+        );
     }
 }

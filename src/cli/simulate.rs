@@ -25,6 +25,39 @@ pub struct Cmd {
     /// Scan box lengths FROM:TO:STEP (m) in parallel; writes scan.csv and scan.png.
     #[arg(long, value_name = "FROM:TO:STEP")]
     pub scan_box_length_m: Option<String>,
+    /// Scan drive amplitudes FROM:TO:STEP (m) of a driven experiment in parallel: efficiency from the
+    /// collision losses and from `gdamp power` on the simulated records; writes amplitude_scan.csv and .png.
+    #[arg(long, value_name = "FROM:TO:STEP")]
+    pub scan_amplitude_m: Option<String>,
+    /// Drive frequency of a driven experiment (Hz).
+    #[arg(long, value_name = "HZ", help_heading = "Shaker")]
+    pub drive_hz: Option<f64>,
+    /// Enclosure mass of a driven experiment (kg): adds M_enc a to the force.
+    #[arg(long, value_name = "KG", help_heading = "Shaker")]
+    pub enclosure_mass_kg: Option<f64>,
+    /// Force transducer noise, standard deviation (N).
+    #[arg(long, value_name = "N", help_heading = "Shaker sensors")]
+    pub force_noise_n: Option<f64>,
+    /// Accelerometer noise, standard deviation (m/s^2).
+    #[arg(long, value_name = "M_PER_S2", help_heading = "Shaker sensors")]
+    pub accel_noise_m_s2: Option<f64>,
+    /// ADC resolution of both channels (bits); full scales from the experiment file.
+    #[arg(long, value_name = "BITS", help_heading = "Shaker sensors")]
+    pub adc_bits: Option<u32>,
+    /// Delay of the accelerometer channel behind the force channel (s).
+    #[arg(
+        long,
+        allow_negative_numbers = true,
+        value_name = "S",
+        help_heading = "Shaker sensors"
+    )]
+    pub accel_lag_s: Option<f64>,
+    /// First-order high-pass of the accelerometer (IEPE coupling), cut-off (Hz).
+    #[arg(long, value_name = "HZ", help_heading = "Shaker sensors")]
+    pub accel_highpass_hz: Option<f64>,
+    /// A stray tone on the force channel (the cooling fan): FREQ_HZ,AMPLITUDE_N.
+    #[arg(long, value_name = "HZ,N", help_heading = "Shaker sensors")]
+    pub force_tone: Option<String>,
     /// Runs per box length in a scan (different seeds), averaged.
     #[arg(long, value_name = "N", default_value_t = 4)]
     pub ensemble: usize,
@@ -43,7 +76,71 @@ pub fn run(args: Cmd) -> anyhow::Result<()> {
     let mut exp = args.exp.load(Some("bannerman2011"))?;
     if let Some(fs) = args.sample_hz {
         exp.run.sample_hz = fs;
-        exp.validate()?;
+    }
+    if let Some(d) = exp.drive.as_mut() {
+        if let Some(f) = args.drive_hz {
+            d.freq_hz = f;
+        }
+        if let Some(m) = args.enclosure_mass_kg {
+            d.enclosure_mass_kg = m;
+        }
+    } else if args.drive_hz.is_some()
+        || args.enclosure_mass_kg.is_some()
+        || args.scan_amplitude_m.is_some()
+    {
+        anyhow::bail!("--drive-hz, --enclosure-mass-kg and --scan-amplitude-m need a driven experiment (a [drive] section), e.g. --preset sack2013");
+    }
+    let s = &mut exp.sensors;
+    if let Some(v) = args.force_noise_n {
+        s.force.noise_std = v;
+    }
+    if let Some(v) = args.accel_noise_m_s2 {
+        s.accel.noise_std = v;
+    }
+    if let Some(b) = args.adc_bits {
+        s.force.quantisation_bits = Some(b);
+        s.accel.quantisation_bits = Some(b);
+    }
+    if let Some(v) = args.accel_lag_s {
+        s.accel.lag_s = v;
+    }
+    if let Some(v) = args.accel_highpass_hz {
+        s.accel.highpass_hz = Some(v);
+    }
+    if let Some(spec) = &args.force_tone {
+        let parts: Vec<f64> = spec
+            .split(',')
+            .map(|p| p.trim().parse::<f64>())
+            .collect::<Result<_, _>>()
+            .map_err(|_| {
+                anyhow::anyhow!("--force-tone: expected FREQ_HZ,AMPLITUDE_N, got `{spec}`")
+            })?;
+        if parts.len() != 2 {
+            anyhow::bail!("--force-tone: expected FREQ_HZ,AMPLITUDE_N, got `{spec}`");
+        }
+        s.force.tone_hz = Some(parts[0]);
+        s.force.tone_amplitude = parts[1];
+    }
+    exp.validate()?;
+    if let Some(spec) = &args.scan_amplitude_m {
+        let amps = sim::scan::parse_range(spec).context("--scan-amplitude-m")?;
+        let out = args
+            .out
+            .clone()
+            .unwrap_or_else(|| PathBuf::from("amplitude_scan"));
+        let measure = |rec: &sim::ShakerRecord| -> gdamp::Result<sim::scan::Measured> {
+            let r = gdamp::power::measure_shaker_record(rec, &exp)?;
+            Ok((r.power_w, r.efficiency))
+        };
+        let scan = sim::scan::scan_amplitude(&exp, &amps, true, &measure)?;
+        sim::scan::write_amplitude_scan(&scan, &out)?;
+        if args.json {
+            super::print_json(&scan)?;
+        } else {
+            print!("{}", scan.table());
+            println!("wrote {}", out.display());
+        }
+        return Ok(());
     }
     if let Some(spec) = &args.scan_box_length_m {
         let lengths = sim::scan::parse_range(spec).context("--scan-box-length-m")?;

@@ -88,13 +88,18 @@ pub fn analyse_batch(dir: &Path, opts: &BatchOptions) -> Result<BatchReport> {
         .collect();
     subdirs.sort();
     if subdirs.is_empty() {
-        return Err(Error::file(dir, "no recordings: expected subfolders holding force.csv and accel.csv"));
+        return Err(Error::file(
+            dir,
+            "no recordings: expected subfolders holding force.csv and accel.csv",
+        ));
     }
     let bar = if opts.progress {
         let b = indicatif::ProgressBar::new(subdirs.len() as u64);
         b.set_style(
-            indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} recordings {elapsed_precise}")
-                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+            indicatif::ProgressStyle::with_template(
+                "{bar:40} {pos}/{len} recordings {elapsed_precise}",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
         );
         b
     } else {
@@ -116,17 +121,26 @@ pub fn analyse_batch(dir: &Path, opts: &BatchOptions) -> Result<BatchReport> {
     let map_plot = out.join("map.png");
     crate::plot::save(&map_plot, 900, 700, &MapFigure { rows: &rows })?;
     let failed = rows.iter().filter(|r| r.error.is_some()).count();
-    Ok(BatchReport { rows, failed, map_csv, map_plot })
+    Ok(BatchReport {
+        rows,
+        failed,
+        map_csv,
+        map_plot,
+    })
 }
 
 fn analyse_one(sub: &Path, base: &PowerOptions) -> BatchRow {
-    let recording = sub.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let recording = sub
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
     let mut meta = Meta::default();
     let result = (|| -> Result<PowerReport> {
         let meta_path = sub.join("meta.toml");
         if meta_path.exists() {
             let text = std::fs::read_to_string(&meta_path).map_err(|e| Error::io(&meta_path, e))?;
-            meta = toml::from_str(&text).map_err(|e| Error::file(&meta_path, e.to_string().trim().to_string()))?;
+            meta = toml::from_str(&text)
+                .map_err(|e| Error::file(&meta_path, e.to_string().trim().to_string()))?;
         }
         let mut opts = base.clone();
         if meta.particle_mass_kg.is_some() {
@@ -139,14 +153,26 @@ fn analyse_one(sub: &Path, base: &PowerOptions) -> BatchRow {
         estimate_power(&f, &a, &opts)
     })();
     match result {
-        Ok(r) => BatchRow { recording, meta, report: Some(r), error: None },
-        Err(e) => BatchRow { recording, meta, report: None, error: Some(e.to_string()) },
+        Ok(r) => BatchRow {
+            recording,
+            meta,
+            report: Some(r),
+            error: None,
+        },
+        Err(e) => BatchRow {
+            recording,
+            meta,
+            report: None,
+            error: Some(e.to_string()),
+        },
     }
 }
 
 fn map_text(rows: &[BatchRow]) -> String {
     let opt = |v: Option<f64>| v.map(fmt_f64).unwrap_or_default();
-    let mut w = csv::WriterBuilder::new().has_headers(false).from_writer(Vec::new());
+    let mut w = csv::WriterBuilder::new()
+        .has_headers(false)
+        .from_writer(Vec::new());
     let mut out = String::from(MAP_HEADER);
     out.push('\n');
     for r in rows {
@@ -197,8 +223,13 @@ struct MapFigure<'a> {
 
 /// A perceptually ordered colour for t in [0, 1] (dark blue to yellow).
 fn colour_map(t: f64) -> RGBColor {
-    const STOPS: [(f64, f64, f64); 5] =
-        [(68.0, 1.0, 84.0), (59.0, 82.0, 139.0), (33.0, 145.0, 140.0), (94.0, 201.0, 98.0), (253.0, 231.0, 37.0)];
+    const STOPS: [(f64, f64, f64); 5] = [
+        (68.0, 1.0, 84.0),
+        (59.0, 82.0, 139.0),
+        (33.0, 145.0, 140.0),
+        (94.0, 201.0, 98.0),
+        (253.0, 231.0, 37.0),
+    ];
     let t = t.clamp(0.0, 1.0) * 4.0;
     let i = (t.floor() as usize).min(3);
     let u = t - i as f64;
@@ -218,9 +249,16 @@ impl Figure for MapFigure<'_> {
         let (main, bar) = root.split_horizontally(800);
         let xr = crate::plot::padded_range(pts.iter().map(|p| p.0));
         let yr = crate::plot::padded_range(pts.iter().map(|p| p.1));
-        let e_max = pts.iter().filter_map(|p| p.2).fold(0.0f64, f64::max).max(1e-12);
+        let e_max = pts
+            .iter()
+            .filter_map(|p| p.2)
+            .fold(0.0f64, f64::max)
+            .max(1e-12);
         let mut chart = ChartBuilder::on(&main)
-            .caption("damping efficiency over drive frequency and Gamma", ("sans-serif", 20))
+            .caption(
+                "damping efficiency over drive frequency and Gamma",
+                ("sans-serif", 20),
+            )
             .margin(12)
             .x_label_area_size(40)
             .y_label_area_size(60)

@@ -25,13 +25,20 @@ pub fn estimate_power(force: &Signal, accel: &Signal, opts: &PowerOptions) -> Re
     let n = accel.values.len();
     let dt = accel.dt_s;
     if n < 8 {
-        return Err(Error::file(&accel_name, format!("only {n} samples: expected at least 8")));
+        return Err(Error::file(
+            &accel_name,
+            format!("only {n} samples: expected at least 8"),
+        ));
     }
     let fs = 1.0 / dt;
     let a = &accel.values;
     let f = &force.values;
 
-    let (lo, hi) = a.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &v| (l.min(v), h.max(v)));
+    let (lo, hi) = a
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &v| {
+            (l.min(v), h.max(v))
+        });
     if hi - lo <= 1e-12 * hi.abs().max(lo.abs()) || hi == lo {
         return Err(Error::file(
             &accel_name,
@@ -41,12 +48,18 @@ pub fn estimate_power(force: &Signal, accel: &Signal, opts: &PowerOptions) -> Re
 
     let (drive_hz, drive_source) = match opts.drive_hz {
         Some(fd) => (fd, "given"),
-        None => (detect_drive(a, dt, opts.drive_hint_hz, &accel_name)?, "detected"),
+        None => (
+            detect_drive(a, dt, opts.drive_hint_hz, &accel_name)?,
+            "detected",
+        ),
     };
     if drive_hz >= 0.5 * fs {
         return Err(Error::param(
             "drive-hz",
-            format!("drive frequency {drive_hz} Hz is not below Nyquist ({} Hz)", 0.5 * fs),
+            format!(
+                "drive frequency {drive_hz} Hz is not below Nyquist ({} Hz)",
+                0.5 * fs
+            ),
         ));
     }
     // n samples cover n dt: the taper is zero at the window's end, so a
@@ -98,7 +111,10 @@ pub fn estimate_power(force: &Signal, accel: &Signal, opts: &PowerOptions) -> Re
     let coeffs = |o_pos: usize, o_neg: usize, k: usize| -> (C, C) {
         let zp = sums[o_pos][k_max + k];
         let zn = sums[o_neg][k_max - k].conj();
-        ((zp + zn) / (2.0 * norm), (zp - zn) / (C::new(0.0, 2.0) * norm))
+        (
+            (zp + zn) / (2.0 * norm),
+            (zp - zn) / (C::new(0.0, 2.0) * norm),
+        )
     };
     let correct = |fk: C, ak: C, nu: f64| -> (C, C) {
         let mut ak = ak;
@@ -144,9 +160,18 @@ pub fn estimate_power(force: &Signal, accel: &Signal, opts: &PowerOptions) -> Re
             .map(|i| {
                 let lo = i.saturating_sub(2);
                 let hi = (i + 2).min(k_max - 1);
-                let mut nf: Vec<f64> = per_k[lo..=hi].iter().flat_map(|x| x.0.iter().copied()).collect();
-                let mut na: Vec<f64> = per_k[lo..=hi].iter().flat_map(|x| x.1.iter().copied()).collect();
-                Some((median(&mut nf) / std::f64::consts::LN_2, median(&mut na) / std::f64::consts::LN_2))
+                let mut nf: Vec<f64> = per_k[lo..=hi]
+                    .iter()
+                    .flat_map(|x| x.0.iter().copied())
+                    .collect();
+                let mut na: Vec<f64> = per_k[lo..=hi]
+                    .iter()
+                    .flat_map(|x| x.1.iter().copied())
+                    .collect();
+                Some((
+                    median(&mut nf) / std::f64::consts::LN_2,
+                    median(&mut na) / std::f64::consts::LN_2,
+                ))
             })
             .collect()
     };
@@ -185,7 +210,11 @@ pub fn estimate_power(force: &Signal, accel: &Signal, opts: &PowerOptions) -> Re
             power_std_w: std_k,
         });
     }
-    let power_std_w = if noise_js.is_empty() { None } else { Some(var_sum.sqrt()) };
+    let power_std_w = if noise_js.is_empty() {
+        None
+    } else {
+        Some(var_sum.sqrt())
+    };
 
     let all_bins_samples = opts.all_bins.then(|| all_bins_length(m, drive_hz, dt, n));
     let power_w = match all_bins_samples {
@@ -203,7 +232,12 @@ pub fn estimate_power(force: &Signal, accel: &Signal, opts: &PowerOptions) -> Re
         cycles_used: m,
         samples_used: n_used,
         sample_hz: fs,
-        method: if opts.all_bins { "all_bins" } else { "harmonics" }.to_string(),
+        method: if opts.all_bins {
+            "all_bins"
+        } else {
+            "harmonics"
+        }
+        .to_string(),
         window: opts.window,
         power_w,
         energy_per_cycle_j: energy,
@@ -222,9 +256,10 @@ pub fn estimate_power(force: &Signal, accel: &Signal, opts: &PowerOptions) -> Re
 fn check_options(o: &PowerOptions) -> Result<()> {
     let pos = |key: &str, v: Option<f64>| -> Result<()> {
         match v {
-            Some(x) if !(x > 0.0 && x.is_finite()) => {
-                Err(Error::param(key, format!("expected a positive finite value, got {x}")))
-            }
+            Some(x) if !(x > 0.0 && x.is_finite()) => Err(Error::param(
+                key,
+                format!("expected a positive finite value, got {x}"),
+            )),
             _ => Ok(()),
         }
     };
@@ -234,10 +269,16 @@ fn check_options(o: &PowerOptions) -> Result<()> {
     pos("accel-highpass-hz", o.accel_highpass_hz)?;
     pos("gravity-m-s2", Some(o.gravity_m_s2))?;
     if !(o.enclosure_mass_kg >= 0.0 && o.enclosure_mass_kg.is_finite()) {
-        return Err(Error::param("enclosure-mass-kg", format!("expected a finite mass >= 0, got {}", o.enclosure_mass_kg)));
+        return Err(Error::param(
+            "enclosure-mass-kg",
+            format!("expected a finite mass >= 0, got {}", o.enclosure_mass_kg),
+        ));
     }
     if !o.lag_s.is_finite() {
-        return Err(Error::param("lag-s", format!("expected a finite delay, got {}", o.lag_s)));
+        return Err(Error::param(
+            "lag-s",
+            format!("expected a finite delay, got {}", o.lag_s),
+        ));
     }
     if o.max_harmonics == Some(0) {
         return Err(Error::param("harmonics", "expected at least 1 harmonic"));
@@ -250,7 +291,10 @@ fn check_time_bases(force: &Signal, accel: &Signal) -> Result<()> {
     let (fname, aname) = (force.name("force"), accel.name("acceleration"));
     for (s, name) in [(force, &fname), (accel, &aname)] {
         if !(s.dt_s > 0.0 && s.dt_s.is_finite()) {
-            return Err(Error::file(name, format!("sample interval {} s: expected a positive value", s.dt_s)));
+            return Err(Error::file(
+                name,
+                format!("sample interval {} s: expected a positive value", s.dt_s),
+            ));
         }
     }
     let (nf, na) = (force.values.len(), accel.values.len());
@@ -272,13 +316,21 @@ fn check_time_bases(force: &Signal, accel: &Signal) -> Result<()> {
     if (force.t0_s - accel.t0_s).abs() > tol {
         return Err(Error::file(
             &aname,
-            format!("starts at t = {} s but {} at {} s: expected the same time base", accel.t0_s, fname.display(), force.t0_s),
+            format!(
+                "starts at t = {} s but {} at {} s: expected the same time base",
+                accel.t0_s,
+                fname.display(),
+                force.t0_s
+            ),
         ));
     }
     if nf != na {
         return Err(Error::file(
             &aname,
-            format!("has {na} samples but {} has {nf}: expected the same time base", fname.display()),
+            format!(
+                "has {na} samples but {} has {nf}: expected the same time base",
+                fname.display()
+            ),
         ));
     }
     Ok(())
@@ -293,11 +345,20 @@ fn detect_drive(a: &[f64], dt: f64, hint: Option<f64>, name: &std::path::Path) -
     let bin = 1.0 / (seg as f64 * dt);
     let last = spec.len() - 2;
     let (k_lo, k_hi) = match hint {
-        Some(h) => (((0.75 * h / bin).floor() as usize).max(1), ((1.25 * h / bin).ceil() as usize).min(last)),
+        Some(h) => (
+            ((0.75 * h / bin).floor() as usize).max(1),
+            ((1.25 * h / bin).ceil() as usize).min(last),
+        ),
         None => (1, last),
     };
     if k_lo > k_hi {
-        return Err(Error::file(name, format!("no spectrum bins near the nominal drive of {} Hz", hint.unwrap_or(0.0))));
+        return Err(Error::file(
+            name,
+            format!(
+                "no spectrum bins near the nominal drive of {} Hz",
+                hint.unwrap_or(0.0)
+            ),
+        ));
     }
     let k = (k_lo..=k_hi)
         .max_by(|&i, &j| spec[i].total_cmp(&spec[j]))
@@ -314,9 +375,17 @@ fn detect_drive(a: &[f64], dt: f64, hint: Option<f64>, name: &std::path::Path) -
             ),
         ));
     }
-    let (l, c, r) = (spec[k - 1].max(1e-300).ln(), spec[k].ln(), spec[k + 1].max(1e-300).ln());
+    let (l, c, r) = (
+        spec[k - 1].max(1e-300).ln(),
+        spec[k].ln(),
+        spec[k + 1].max(1e-300).ln(),
+    );
     let den = 2.0 * c - l - r;
-    let delta = if den > 0.0 { (0.5 * (r - l) / den).clamp(-0.5, 0.5) } else { 0.0 };
+    let delta = if den > 0.0 {
+        (0.5 * (r - l) / den).clamp(-0.5, 0.5)
+    } else {
+        0.0
+    };
     let mut f = (k as f64 + delta) * bin;
     let mut len = seg;
     loop {
@@ -327,7 +396,10 @@ fn detect_drive(a: &[f64], dt: f64, hint: Option<f64>, name: &std::path::Path) -
         len = (len * 16).min(n);
     }
     if !(f > 0.0 && f.is_finite()) {
-        return Err(Error::file(name, "could not locate the drive frequency; give --drive-hz"));
+        return Err(Error::file(
+            name,
+            "could not locate the drive frequency; give --drive-hz",
+        ));
     }
     Ok(f)
 }
@@ -361,7 +433,11 @@ pub(crate) fn all_bins_length(m: usize, drive_hz: f64, dt: f64, n: usize) -> usi
         x == 1
     };
     let lowest = m - m / 20;
-    (lowest.max(1)..=m).rev().map(len).find(|&l| smooth(l)).unwrap_or_else(|| len(m))
+    (lowest.max(1)..=m)
+        .rev()
+        .map(len)
+        .find(|&l| smooth(l))
+        .unwrap_or_else(|| len(m))
 }
 
 /// Seed 001 Eq. 8 over every bin of the DFT of the first `n_b` samples:
@@ -370,7 +446,11 @@ pub(crate) fn all_bins_length(m: usize, drive_hz: f64, dt: f64, n: usize) -> usi
 fn all_bins_power(f: &[f64], a: &[f64], n_b: usize, dt: f64, opts: &PowerOptions) -> f64 {
     let mut planner = rustfft::FftPlanner::<f64>::new();
     let fft = planner.plan_fft_forward(n_b);
-    let mut z: Vec<C> = f[..n_b].iter().zip(&a[..n_b]).map(|(&x, &y)| C::new(x, y)).collect();
+    let mut z: Vec<C> = f[..n_b]
+        .iter()
+        .zip(&a[..n_b])
+        .map(|(&x, &y)| C::new(x, y))
+        .collect();
     fft.process(&mut z);
     let mut sum = 0.0;
     for k in 1..n_b.div_ceil(2) {

@@ -32,7 +32,9 @@ impl std::str::FromStr for Columns {
                 force: f.to_string(),
                 accel: a.to_string(),
             }),
-            _ => Err(format!("expected three column names TIME,FORCE,ACCEL, got `{s}`")),
+            _ => Err(format!(
+                "expected three column names TIME,FORCE,ACCEL, got `{s}`"
+            )),
         }
     }
 }
@@ -50,7 +52,11 @@ struct Base {
 /// With `columns`, `force_path` is one file holding all three columns and
 /// `accel_path` is ignored. Otherwise the force file has `t_s,force_n` (or
 /// `t,force`) and the acceleration file `t_s,accel_m_s2` (or `t,accel`).
-pub fn read_recording(force_path: &Path, accel_path: Option<&Path>, columns: Option<&Columns>) -> Result<(Signal, Signal)> {
+pub fn read_recording(
+    force_path: &Path,
+    accel_path: Option<&Path>,
+    columns: Option<&Columns>,
+) -> Result<(Signal, Signal)> {
     if let Some(c) = columns {
         let mut table = read_table(
             force_path,
@@ -73,7 +79,8 @@ pub fn read_recording(force_path: &Path, accel_path: Option<&Path>, columns: Opt
         };
         return Ok((mk(f), mk(a)));
     }
-    let accel_path = accel_path.ok_or_else(|| Error::invalid("expected an acceleration file (or --columns)"))?;
+    let accel_path =
+        accel_path.ok_or_else(|| Error::invalid("expected an acceleration file (or --columns)"))?;
     let (force, fb) = read_channel(force_path, &["force_n", "force"])?;
     let (accel, ab) = read_channel(accel_path, &["accel_m_s2", "accel"])?;
     check_same_base(force_path, &fb, accel_path, &ab)?;
@@ -81,7 +88,13 @@ pub fn read_recording(force_path: &Path, accel_path: Option<&Path>, columns: Opt
 }
 
 fn read_channel(path: &Path, value_names: &[&str]) -> Result<(Signal, Base)> {
-    let mut table = read_table(path, &[ColumnSpec::required(&["t_s", "t"]), ColumnSpec::required(value_names)])?;
+    let mut table = read_table(
+        path,
+        &[
+            ColumnSpec::required(&["t_s", "t"]),
+            ColumnSpec::required(value_names),
+        ],
+    )?;
     let t = table.take(0).unwrap_or_default();
     let v = table.take(1).unwrap_or_default();
     let base = time_base(path, &t, table)?;
@@ -100,17 +113,28 @@ fn read_channel(path: &Path, value_names: &[&str]) -> Result<(Signal, Base)> {
 fn time_base(path: &Path, t: &[f64], table: Table) -> Result<Base> {
     let n = t.len();
     if n == 0 {
-        return Err(Error::file(path, "empty record: the file has a header but no data rows"));
+        return Err(Error::file(
+            path,
+            "empty record: the file has a header but no data rows",
+        ));
     }
     if n < 2 {
-        return Err(Error::parse(path, table.line_of(0), "only one data row: expected a sampled record"));
+        return Err(Error::parse(
+            path,
+            table.line_of(0),
+            "only one data row: expected a sampled record",
+        ));
     }
     for i in 1..n {
         if t[i] <= t[i - 1] {
             return Err(Error::parse(
                 path,
                 table.line_of(i),
-                format!("time does not increase: t = {} s after t = {} s (expected increasing time)", t[i], t[i - 1]),
+                format!(
+                    "time does not increase: t = {} s after t = {} s (expected increasing time)",
+                    t[i],
+                    t[i - 1]
+                ),
             ));
         }
     }
@@ -134,7 +158,12 @@ fn time_base(path: &Path, t: &[f64], table: Table) -> Result<Base> {
         worst = worst.max(dev);
     }
     let _ = worst;
-    Ok(Base { t0: t[0], dt, n, table })
+    Ok(Base {
+        t0: t[0],
+        dt,
+        n,
+        table,
+    })
 }
 
 fn check_same_base(fpath: &Path, f: &Base, apath: &Path, a: &Base) -> Result<()> {

@@ -68,6 +68,7 @@ mod batch;
 mod estimate;
 mod input;
 mod plot;
+mod shaker;
 pub mod spectrum;
 
 pub use batch::{analyse_batch, BatchOptions, BatchReport, BatchRow};
@@ -75,6 +76,7 @@ pub use estimate::estimate_power;
 pub use input::{read_recording, Columns};
 
 pub use plot::plot_power;
+pub use shaker::measure_shaker_record;
 
 use std::path::PathBuf;
 
@@ -97,7 +99,12 @@ pub struct Signal {
 impl Signal {
     /// A signal not tied to a file.
     pub fn new(t0_s: f64, dt_s: f64, values: Vec<f64>) -> Self {
-        Signal { t0_s, dt_s, values, source: None }
+        Signal {
+            t0_s,
+            dt_s,
+            values,
+            source: None,
+        }
     }
 
     /// The name used in messages: the file, or `what`.

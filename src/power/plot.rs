@@ -6,7 +6,7 @@
 use super::spectrum::{linear_fit, taper};
 use super::{PowerOptions, PowerReport, Signal};
 use crate::error::Result;
-use crate::plot::{de, palette, padded_range, DrawResult, Figure};
+use crate::plot::{de, padded_range, palette, DrawResult, Figure};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use rustfft::num_complex::Complex64 as C;
@@ -18,12 +18,23 @@ const PLOT_HARMONICS: usize = 25;
 
 /// Draws the figure of `report` for these records into `path` (.png or .svg);
 /// the force spectrum is that of f - M_enc a when `opts` has an enclosure mass.
-pub fn plot_power(path: &Path, force: &Signal, accel: &Signal, report: &PowerReport, opts: &PowerOptions) -> Result<()> {
+pub fn plot_power(
+    path: &Path,
+    force: &Signal,
+    accel: &Signal,
+    report: &PowerReport,
+    opts: &PowerOptions,
+) -> Result<()> {
     let dt = accel.dt_s;
     let seg = accel.values.len().min(1 << 16);
     let f_amp = if opts.enclosure_mass_kg != 0.0 {
         let m = opts.enclosure_mass_kg;
-        let corrected: Vec<f64> = force.values.iter().zip(&accel.values).map(|(f, a)| f - m * a).collect();
+        let corrected: Vec<f64> = force
+            .values
+            .iter()
+            .zip(&accel.values)
+            .map(|(f, a)| f - m * a)
+            .collect();
         amplitude_spectrum(&corrected, seg)
     } else {
         amplitude_spectrum(&force.values, seg)
@@ -43,8 +54,14 @@ pub fn plot_power(path: &Path, force: &Signal, accel: &Signal, report: &PowerRep
         vel_line.push((fr, (a_amp[k] / (2.0 * PI * fr)).max(1e-300)));
     }
     let hs = &report.harmonics[..k_show];
-    let force_marks: Vec<(f64, f64)> = hs.iter().map(|h| (h.freq_hz, h.force_amplitude_n)).collect();
-    let vel_marks: Vec<(f64, f64)> = hs.iter().map(|h| (h.freq_hz, h.velocity_amplitude_m_s)).collect();
+    let force_marks: Vec<(f64, f64)> = hs
+        .iter()
+        .map(|h| (h.freq_hz, h.force_amplitude_n))
+        .collect();
+    let vel_marks: Vec<(f64, f64)> = hs
+        .iter()
+        .map(|h| (h.freq_hz, h.velocity_amplitude_m_s))
+        .collect();
     // One period of the loop from the harmonics (x_k = -a_k / w_k^2).
     let w = 2.0 * PI * report.drive_hz;
     let loop_pts: Vec<(f64, f64)> = (0..=400)
@@ -54,7 +71,8 @@ pub fn plot_power(path: &Path, force: &Signal, accel: &Signal, report: &PowerRep
             for h in hs {
                 let k = h.k as f64;
                 fx += h.force_amplitude_n * (k * ph + h.force_phase_deg.to_radians()).cos();
-                xx -= h.accel_amplitude_m_s2 / (k * w).powi(2) * (k * ph + h.accel_phase_deg.to_radians()).cos();
+                xx -= h.accel_amplitude_m_s2 / (k * w).powi(2)
+                    * (k * ph + h.accel_phase_deg.to_radians()).cos();
             }
             (xx * 1e3, fx)
         })
@@ -96,7 +114,9 @@ fn amplitude_spectrum(y: &[f64], seg: usize) -> Vec<f64> {
             *a += buf[k].norm_sqr();
         }
     }
-    acc.iter().map(|p| 2.0 * (p / n_seg as f64).sqrt() / wsum).collect()
+    acc.iter()
+        .map(|p| 2.0 * (p / n_seg as f64).sqrt() / wsum)
+        .collect()
 }
 
 struct PowerFigure {
@@ -109,8 +129,17 @@ struct PowerFigure {
 }
 
 fn log_range(a: &[(f64, f64)], b: &[(f64, f64)]) -> std::ops::Range<f64> {
-    let hi = a.iter().chain(b).map(|p| p.1).fold(f64::MIN_POSITIVE, f64::max);
-    let lo = a.iter().chain(b).map(|p| p.1).filter(|v| *v > 0.0).fold(hi, f64::min);
+    let hi = a
+        .iter()
+        .chain(b)
+        .map(|p| p.1)
+        .fold(f64::MIN_POSITIVE, f64::max);
+    let lo = a
+        .iter()
+        .chain(b)
+        .map(|p| p.1)
+        .filter(|v| *v > 0.0)
+        .fold(hi, f64::min);
     (lo.max(hi * 1e-9) * 0.5)..(hi * 2.0)
 }
 
@@ -166,12 +195,29 @@ impl Figure for PowerFigure {
         let root = root.titled(&self.title, ("sans-serif", 20)).map_err(de)?;
         let (left, right) = root.split_horizontally(700);
         let (top, bottom) = left.split_vertically(380);
-        spectrum_panel(&top, "force spectrum", "amplitude (N)", &self.force_line, &self.force_marks, 0)?;
-        spectrum_panel(&bottom, "velocity spectrum (A / w)", "amplitude (m/s)", &self.vel_line, &self.vel_marks, 2)?;
+        spectrum_panel(
+            &top,
+            "force spectrum",
+            "amplitude (N)",
+            &self.force_line,
+            &self.force_marks,
+            0,
+        )?;
+        spectrum_panel(
+            &bottom,
+            "velocity spectrum (A / w)",
+            "amplitude (m/s)",
+            &self.vel_line,
+            &self.vel_marks,
+            2,
+        )?;
         let xr = padded_range(self.loop_pts.iter().map(|p| p.0));
         let yr = padded_range(self.loop_pts.iter().map(|p| p.1));
         let mut chart = ChartBuilder::on(&right)
-            .caption("one drive period (area = energy per cycle)", ("sans-serif", 16))
+            .caption(
+                "one drive period (area = energy per cycle)",
+                ("sans-serif", 16),
+            )
             .margin(10)
             .x_label_area_size(40)
             .y_label_area_size(70)
@@ -185,7 +231,10 @@ impl Figure for PowerFigure {
             .draw()
             .map_err(de)?;
         chart
-            .draw_series(LineSeries::new(self.loop_pts.iter().copied(), palette(0).stroke_width(2)))
+            .draw_series(LineSeries::new(
+                self.loop_pts.iter().copied(),
+                palette(0).stroke_width(2),
+            ))
             .map_err(de)?;
         Ok(())
     }

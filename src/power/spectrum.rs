@@ -54,7 +54,13 @@ pub struct Weights {
 impl Weights {
     /// The sin^(2p) taper.
     pub fn taper(dt_s: f64, t_w_s: f64, p: u32) -> Self {
-        Weights { dt_s, t_w_s, taper_p: Some(p), n_last: 0, theta: 0.0 }
+        Weights {
+            dt_s,
+            t_w_s,
+            taper_p: Some(p),
+            n_last: 0,
+            theta: 0.0,
+        }
     }
 
     /// Uniform weights: the trapezoid rule on [0, t_w], the last partial
@@ -63,7 +69,13 @@ impl Weights {
         let x = t_w_s / dt_s;
         let n_last = (x + 1e-9).floor() as usize;
         let theta = (x - n_last as f64).max(0.0);
-        Weights { dt_s, t_w_s, taper_p: None, n_last, theta }
+        Weights {
+            dt_s,
+            t_w_s,
+            taper_p: None,
+            n_last,
+            theta,
+        }
     }
 
     /// Number of samples with a nonzero weight.
@@ -169,7 +181,12 @@ pub fn packed_sums(
                     cis_neg(0.5 * sd * i * i)
                 })
                 .collect();
-            Chirp { nu0, pre, vfft: v, post }
+            Chirp {
+                nu0,
+                pre,
+                vfft: v,
+                post,
+            }
         })
         .collect();
     let n_seg = n_used.div_ceil(s_len);
@@ -181,7 +198,11 @@ pub fn packed_sums(
             let mut acc = vec![vec![C::new(0.0, 0.0); m_out]; chirps.len()];
             let mut z = vec![C::new(0.0, 0.0); s_len];
             let mut buf = vec![C::new(0.0, 0.0); l];
-            let mut scratch = vec![C::new(0.0, 0.0); fwd.get_inplace_scratch_len().max(inv.get_inplace_scratch_len())];
+            let mut scratch = vec![
+                C::new(0.0, 0.0);
+                fwd.get_inplace_scratch_len()
+                    .max(inv.get_inplace_scratch_len())
+            ];
             for seg in g * per_group..((g + 1) * per_group).min(n_seg) {
                 let n0 = seg * s_len;
                 let n1 = (n0 + s_len).min(n_used);
@@ -371,13 +392,26 @@ mod tests {
             let t_w = (n as f64 - 1.5) * dt;
             let step = 7.77;
             let offs = [0.0, 3.0 / t_w, -4.0 / t_w];
-            let got = packed_sums(&x, &y, n, dt, &Weights::taper(dt, t_w, 2), step, k_max, &offs);
+            let got = packed_sums(
+                &x,
+                &y,
+                n,
+                dt,
+                &Weights::taper(dt, t_w, 2),
+                step,
+                k_max,
+                &offs,
+            );
             for (o, off) in offs.iter().enumerate() {
                 for i in 0..2 * k_max + 1 {
                     let nu = (i as f64 - k_max as f64) * step + off;
                     let want = direct(&x, &y, n, dt, t_w, 2, nu);
                     let err = (got[o][i] - want).norm();
-                    assert!(err < 1e-9 * (n as f64).sqrt(), "n={n} i={i}: {} vs {want}", got[o][i]);
+                    assert!(
+                        err < 1e-9 * (n as f64).sqrt(),
+                        "n={n} i={i}: {} vs {want}",
+                        got[o][i]
+                    );
                 }
             }
         }
@@ -387,7 +421,9 @@ mod tests {
     fn refine_peak_finds_a_tone_to_a_tiny_fraction_of_a_bin() {
         let dt = 1e-3;
         let f = 12.3456789;
-        let y: Vec<f64> = (0..5000).map(|n| 3.0 + (2.0 * PI * f * n as f64 * dt + 0.3).sin()).collect();
+        let y: Vec<f64> = (0..5000)
+            .map(|n| 3.0 + (2.0 * PI * f * n as f64 * dt + 0.3).sin())
+            .collect();
         let got = refine_peak(&y, y.len(), dt, 12.3);
         assert!((got - f).abs() < 1e-7, "{got}");
     }

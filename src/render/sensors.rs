@@ -80,7 +80,10 @@ impl Default for SensorOptions {
 /// with noise drawn from a ChaCha8 generator seeded with `seed`.
 pub fn apply_sensor(values: &mut [f64], dt_s: f64, opts: &SensorOptions, seed: u64) -> Result<()> {
     if !(dt_s > 0.0 && dt_s.is_finite()) {
-        return Err(Error::param("dt_s", format!("expected a positive sample interval, got {dt_s}")));
+        return Err(Error::param(
+            "dt_s",
+            format!("expected a positive sample interval, got {dt_s}"),
+        ));
     }
     if let Some(fc) = opts.highpass_hz {
         highpass_first_order(values, dt_s, fc)?;
@@ -115,10 +118,16 @@ pub fn add_noise(values: &mut [f64], std: f64, seed: u64) -> Result<()> {
 /// -`full_scale`..+`full_scale` (step 2 full_scale / 2^bits), clipping outside.
 pub fn quantise(values: &mut [f64], bits: u32, full_scale: f64) -> Result<()> {
     if !(1..=52).contains(&bits) {
-        return Err(Error::param("quantisation_bits", format!("expected 1..=52 bits, got {bits}")));
+        return Err(Error::param(
+            "quantisation_bits",
+            format!("expected 1..=52 bits, got {bits}"),
+        ));
     }
     if !(full_scale > 0.0 && full_scale.is_finite()) {
-        return Err(Error::param("full_scale", format!("expected a positive range, got {full_scale}")));
+        return Err(Error::param(
+            "full_scale",
+            format!("expected a positive range, got {full_scale}"),
+        ));
     }
     let step = 2.0 * full_scale / (1u64 << bits) as f64;
     let (lo, hi) = (-full_scale, full_scale - step);
@@ -151,9 +160,14 @@ pub fn highpass_response(freq_hz: f64, cutoff_hz: f64) -> (f64, f64) {
 /// filter starts from rest, so its start-up transient decays with tau.
 pub fn highpass_first_order(values: &mut [f64], dt_s: f64, cutoff_hz: f64) -> Result<()> {
     if !(cutoff_hz > 0.0 && cutoff_hz.is_finite()) {
-        return Err(Error::param("highpass_hz", format!("expected a positive cut-off, got {cutoff_hz}")));
+        return Err(Error::param(
+            "highpass_hz",
+            format!("expected a positive cut-off, got {cutoff_hz}"),
+        ));
     }
-    let Some(&first) = values.first() else { return Ok(()) };
+    let Some(&first) = values.first() else {
+        return Ok(());
+    };
     let tau = 1.0 / (2.0 * PI * cutoff_hz);
     let alpha = (-dt_s / tau).exp();
     let mut z = 0.0;
@@ -180,7 +194,10 @@ const SINC_HALF: i64 = 32;
 /// after the last at the last.
 pub fn delay(values: &mut [f64], dt_s: f64, lag_s: f64) -> Result<()> {
     if !lag_s.is_finite() {
-        return Err(Error::param("lag_s", format!("expected a finite delay, got {lag_s}")));
+        return Err(Error::param(
+            "lag_s",
+            format!("expected a finite delay, got {lag_s}"),
+        ));
     }
     let n = values.len() as i64;
     if n == 0 || lag_s == 0.0 {
@@ -196,7 +213,11 @@ pub fn delay(values: &mut [f64], dt_s: f64, lag_s: f64) -> Result<()> {
     let kernel: Vec<(i64, f64)> = (-SINC_HALF + 1..=SINC_HALF)
         .map(|m| {
             let x = m as f64 - frac; // sample j - m sits at distance (m - frac) from j - frac
-            let s = if x.abs() < 1e-15 { 1.0 } else { (PI * x).sin() / (PI * x) };
+            let s = if x.abs() < 1e-15 {
+                1.0
+            } else {
+                (PI * x).sin() / (PI * x)
+            };
             let u = (x + SINC_HALF as f64) / (2.0 * SINC_HALF as f64); // 0..1 across the window
             let w = 0.42 - 0.5 * (2.0 * PI * u).cos() + 0.08 * (4.0 * PI * u).cos();
             (m, s * w)
@@ -235,7 +256,9 @@ mod tests {
         let dt = 1e-3;
         let f = 13.0;
         let lag = 2.37e-3;
-        let mut v: Vec<f64> = (0..2000).map(|n| (2.0 * PI * f * n as f64 * dt).sin()).collect();
+        let mut v: Vec<f64> = (0..2000)
+            .map(|n| (2.0 * PI * f * n as f64 * dt).sin())
+            .collect();
         delay(&mut v, dt, lag).unwrap();
         for n in 100..1900 {
             let want = (2.0 * PI * f * (n as f64 * dt - lag)).sin();
@@ -247,7 +270,9 @@ mod tests {
     fn highpass_matches_steady_state_response() {
         let dt = 1e-4;
         let (f, fc) = (20.0, 3.0);
-        let mut v: Vec<f64> = (0..40000).map(|n| (2.0 * PI * f * n as f64 * dt).cos()).collect();
+        let mut v: Vec<f64> = (0..40000)
+            .map(|n| (2.0 * PI * f * n as f64 * dt).cos())
+            .collect();
         highpass_first_order(&mut v, dt, fc).unwrap();
         let (re, im) = highpass_response(f, fc);
         let (g, ph) = ((re * re + im * im).sqrt(), im.atan2(re));

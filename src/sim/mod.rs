@@ -253,7 +253,7 @@ pub fn simulate(exp: &Experiment, opts: &SimOptions) -> Result<SimRun> {
         bar.finish_and_clear();
     }
     let shaker = match (&exp.drive, &window) {
-        (Some(d), Some(w)) => Some(shaker_record(&engine, d, w, fs, &checkpoint_losses, exp)),
+        (Some(d), Some(w)) => Some(shaker_record(&engine, d, w, fs, &checkpoint_losses, exp)?),
         _ => None,
     };
     let wall_s = started.elapsed().as_secs_f64();
@@ -315,7 +315,7 @@ fn shaker_record(
     fs: f64,
     cps: &[(f64, f64, f64)],
     exp: &Experiment,
-) -> ShakerRecord {
+) -> Result<ShakerRecord> {
     let dt = 1.0 / fs;
     let mut rec = ShakerRecord::default();
     rec.t_s.reserve(w.samples);
@@ -326,6 +326,19 @@ fn shaker_record(
         rec.accel_m_s2.push(a);
         rec.force_n.push(d.enclosure_mass_kg * a + j / dt);
     }
+    let seed = exp.run.seed;
+    apply_channel(
+        &mut rec.force_n,
+        dt,
+        &exp.sensors.force,
+        seed.wrapping_mul(2).wrapping_add(1),
+    )?;
+    apply_channel(
+        &mut rec.accel_m_s2,
+        dt,
+        &exp.sensors.accel,
+        seed.wrapping_mul(2).wrapping_add(2),
+    )?;
     let span = w.t_end_s - w.t_start_s;
     let (loss, work) = match cps {
         [(_, l0, w0), (_, l1, w1)] if span > 0.0 => ((l1 - l0) / span, (w1 - w0) / span),
@@ -344,7 +357,7 @@ fn shaker_record(
         periods: w.periods,
         drive_hz: d.freq_hz,
         amplitude_m: d.amplitude_m,
-        gamma: d.amplitude_m * omega * omega / 9.81,
+        gamma: d.amplitude_m * omega * omega / 9.80665,
         efficiency: if e_max > 0.0 {
             e_cycle / e_max
         } else {
@@ -352,7 +365,30 @@ fn shaker_record(
         },
         particle_mass_kg: m_p,
     });
-    rec
+    Ok(rec)
+}
+
+/// Applies one channel's sensor model to a record.
+fn apply_channel(
+    values: &mut [f64],
+    dt_s: f64,
+    c: &crate::config::ChannelConfig,
+    seed: u64,
+) -> Result<()> {
+    use crate::render::sensors::{apply_sensor, SensorOptions, StrayTone};
+    let opts = SensorOptions {
+        noise_std: c.noise_std,
+        quantisation_bits: c.quantisation_bits,
+        full_scale: c.full_scale,
+        lag_s: c.lag_s,
+        highpass_hz: c.highpass_hz,
+        stray_tone: c.tone_hz.map(|f| StrayTone {
+            freq_hz: f,
+            amplitude: c.tone_amplitude,
+            phase_rad: 0.0,
+        }),
+    };
+    apply_sensor(values, dt_s, &opts, seed)
 }
 
 /// Collects the samples of a run.
