@@ -74,6 +74,7 @@ mod batch;
 mod estimate;
 mod input;
 mod plot;
+mod shaker;
 pub mod spectrum;
 
 pub use batch::{analyse_batch, BatchOptions, BatchReport, BatchRow};
@@ -81,6 +82,7 @@ pub use estimate::estimate_power;
 pub use input::{read_recording, Columns};
 
 pub use plot::plot_power;
+pub use shaker::measure_shaker_record;
 
 use std::path::PathBuf;
 

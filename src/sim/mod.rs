@@ -80,6 +80,8 @@ pub struct EnergyRow {
     pub loss_pp_j: f64,
     pub loss_end_walls_j: f64,
     pub loss_side_walls_j: f64,
+    /// Energy taken by the spring's dashpot (`spring.damping_n_s_m`).
+    pub loss_dashpot_j: f64,
 }
 
 /// One bead at one sample of `particles.csv`.
@@ -134,7 +136,7 @@ pub struct SimRun {
     pub particles: Vec<ParticleRow>,
     /// Total momentum along x of box and beads at each sample (kg m/s).
     pub momentum_x: Vec<f64>,
-    /// Spring impulse -k \int x dt plus gravity impulse, from 0 to each sample (N s).
+    /// Spring and dashpot impulse plus gravity impulse, from 0 to each sample (N s).
     pub external_impulse_x: Vec<f64>,
     pub shaker: Option<ShakerRecord>,
     pub summary: Summary,
@@ -169,6 +171,7 @@ pub fn simulate(exp: &Experiment, opts: &SimOptions) -> Result<SimRun> {
             BoxMotion::spring(
                 b.mass_kg,
                 exp.spring_k_n_m(),
+                exp.spring.damping_n_s_m,
                 exp.gravity_m_s2[0],
                 exp.initial.amplitude_m,
             ),
@@ -183,6 +186,8 @@ pub fn simulate(exp: &Experiment, opts: &SimOptions) -> Result<SimRun> {
         e_pp: exp.restitution.e_pp,
         e_pw: exp.restitution.e_pw,
         elastic_below_m_s: exp.restitution.elastic_below_m_s,
+        viscoelastic_v_ref_m_s: exp.restitution.viscoelastic_v_ref_m_s,
+        beta: exp.restitution.tangential,
         gravity_m_s2: exp.gravity_m_s2,
     };
     let fs = exp.run.sample_hz;
@@ -248,7 +253,7 @@ pub fn simulate(exp: &Experiment, opts: &SimOptions) -> Result<SimRun> {
         bar.finish_and_clear();
     }
     let shaker = match (&exp.drive, &window) {
-        (Some(d), Some(w)) => Some(shaker_record(&engine, d, w, fs, &checkpoint_losses, exp)),
+        (Some(d), Some(w)) => Some(shaker_record(&engine, d, w, fs, &checkpoint_losses, exp)?),
         _ => None,
     };
     let wall_s = started.elapsed().as_secs_f64();
@@ -310,7 +315,7 @@ fn shaker_record(
     fs: f64,
     cps: &[(f64, f64, f64)],
     exp: &Experiment,
-) -> ShakerRecord {
+) -> Result<ShakerRecord> {
     let dt = 1.0 / fs;
     let mut rec = ShakerRecord::default();
     rec.t_s.reserve(w.samples);
@@ -321,6 +326,19 @@ fn shaker_record(
         rec.accel_m_s2.push(a);
         rec.force_n.push(d.enclosure_mass_kg * a + j / dt);
     }
+    let seed = exp.run.seed;
+    apply_channel(
+        &mut rec.force_n,
+        dt,
+        &exp.sensors.force,
+        seed.wrapping_mul(2).wrapping_add(1),
+    )?;
+    apply_channel(
+        &mut rec.accel_m_s2,
+        dt,
+        &exp.sensors.accel,
+        seed.wrapping_mul(2).wrapping_add(2),
+    )?;
     let span = w.t_end_s - w.t_start_s;
     let (loss, work) = match cps {
         [(_, l0, w0), (_, l1, w1)] if span > 0.0 => ((l1 - l0) / span, (w1 - w0) / span),
@@ -339,7 +357,7 @@ fn shaker_record(
         periods: w.periods,
         drive_hz: d.freq_hz,
         amplitude_m: d.amplitude_m,
-        gamma: d.amplitude_m * omega * omega / 9.81,
+        gamma: d.amplitude_m * omega * omega / 9.80665,
         efficiency: if e_max > 0.0 {
             e_cycle / e_max
         } else {
@@ -347,7 +365,30 @@ fn shaker_record(
         },
         particle_mass_kg: m_p,
     });
-    rec
+    Ok(rec)
+}
+
+/// Applies one channel's sensor model to a record.
+fn apply_channel(
+    values: &mut [f64],
+    dt_s: f64,
+    c: &crate::config::ChannelConfig,
+    seed: u64,
+) -> Result<()> {
+    use crate::render::sensors::{apply_sensor, SensorOptions, StrayTone};
+    let opts = SensorOptions {
+        noise_std: c.noise_std,
+        quantisation_bits: c.quantisation_bits,
+        full_scale: c.full_scale,
+        lag_s: c.lag_s,
+        highpass_hz: c.highpass_hz,
+        stray_tone: c.tone_hz.map(|f| StrayTone {
+            freq_hz: f,
+            amplitude: c.tone_amplitude,
+            phase_rad: 0.0,
+        }),
+    };
+    apply_sensor(values, dt_s, &opts, seed)
 }
 
 /// Collects the samples of a run.
@@ -391,6 +432,7 @@ impl Recorder {
         let p = e.params();
         let m = p.bead_mass_kg;
         let g = p.gravity_m_s2;
+        let inertia = engine::INERTIA_Q * m * (0.5 * p.diameter_m).powi(2);
         let bs = e.motion.at(t);
         let n = e.n();
         let (mut sx, mut sv, mut ke, mut pe_g, mut px) = (0.0, 0.0, 0.0, 0.0, 0.0);
@@ -399,7 +441,10 @@ impl Recorder {
             sx += s.r_m[0];
             sv += s.v_m_s[0];
             px += m * s.v_m_s[0];
-            ke += 0.5 * m * (s.v_m_s[0].powi(2) + s.v_m_s[1].powi(2) + s.v_m_s[2].powi(2));
+            ke += 0.5 * m * (s.v_m_s[0].powi(2) + s.v_m_s[1].powi(2) + s.v_m_s[2].powi(2))
+                + 0.5
+                    * inertia
+                    * (s.w_rad_s[0].powi(2) + s.w_rad_s[1].powi(2) + s.w_rad_s[2].powi(2));
             pe_g -= m * (g[0] * s.r_m[0] + g[1] * s.r_m[1] + g[2] * s.r_m[2]);
             if self.record_particles {
                 self.particles.push(ParticleRow {
@@ -436,11 +481,12 @@ impl Recorder {
             loss_pp_j: l.pp_j,
             loss_end_walls_j: l.end_walls_j,
             loss_side_walls_j: l.side_walls_j,
+            loss_dashpot_j: e.motion.dashpot_loss(t),
         });
         self.momentum_x.push(px + big_m * bs.v_m_s);
         let m_tot = big_m + m * n as f64;
         self.external_impulse_x
-            .push(e.motion.spring_impulse(t) + m_tot * g[0] * t);
+            .push(e.motion.external_impulse(t) + m_tot * g[0] * t);
     }
 
     fn finish(self, e: &Engine, wall_s: f64, shaker: Option<ShakerRecord>) -> SimRun {

@@ -39,6 +39,10 @@ pub struct ScanResult {
     /// Length with the shortest mean 95 % time (m).
     pub best_box_length_m: Option<f64>,
     pub duration_s: f64,
+    /// Seed 000 Eq. 17, L_opt = pi Delta0 sqrt(M / (M + N m)) + sigma_layer,
+    /// with sigma_layer taken as two bead diameters (seed 000's 19.7 mm for
+    /// 10 mm beads); `None` for a driven experiment.
+    pub l_opt_eq17_m: Option<f64>,
 }
 
 /// Parses `FROM:TO:STEP` into the values FROM, FROM+STEP, ... <= TO.
@@ -146,10 +150,17 @@ pub fn scan_box_length(
         .filter_map(|p| p.t_loss_95_s.map(|t| (p.box_length_m, t)))
         .min_by(|a, b| a.1.total_cmp(&b.1))
         .map(|(l, _)| l);
+    let l_opt = exp.drive.is_none().then(|| {
+        std::f64::consts::PI
+            * exp.initial.amplitude_m
+            * (exp.container.mass_kg / exp.total_mass_kg()).sqrt()
+            + 2.0 * exp.particles.diameter_m
+    });
     Ok(ScanResult {
         points,
         best_box_length_m: best,
         duration_s: exp.run.duration_s,
+        l_opt_eq17_m: l_opt,
     })
 }
 
@@ -211,12 +222,184 @@ pub fn write_scan(result: &ScanResult, dir: &Path) -> Result<()> {
         .iter()
         .filter_map(|p| p.t_loss_95_s.map(|t| (p.box_length_m * 1000.0, t)))
         .collect();
+    let mut series = vec![("ensemble mean".into(), 0, pts.clone())];
+    if let Some(l) = result.l_opt_eq17_m {
+        let (lo, hi) = pts.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |a, p| {
+            (a.0.min(p.1), a.1.max(p.1))
+        });
+        if lo.is_finite() {
+            series.push((
+                format!(
+                    "Eq. 17 L_opt = {:.0} mm (sigma_layer = 2 diameters)",
+                    l * 1e3
+                ),
+                1,
+                vec![(l * 1e3, lo), (l * 1e3, hi)],
+            ));
+        }
+    }
     let chart = crate::plot::LineChart {
         title: "Time to dissipate 95 % of the energy".into(),
         x_label: "box length L (mm)".into(),
         y_label: "t95 (s)".into(),
-        series: vec![("ensemble mean".into(), 0, pts)],
+        series,
         markers: true,
     };
     crate::plot::save(dir.join("scan.png"), 800, 500, &chart)
+}
+
+/// One amplitude of a shaker scan.
+#[derive(Debug, Clone, Serialize)]
+pub struct AmplitudePoint {
+    pub amplitude_m: f64,
+    pub gamma: f64,
+    /// Efficiency from the collision losses (the truth).
+    pub efficiency_truth: f64,
+    /// Efficiency from the force and acceleration records, by the estimator
+    /// passed to [`scan_amplitude`].
+    pub efficiency_measured: Option<f64>,
+    pub power_truth_w: f64,
+    pub power_measured_w: Option<f64>,
+    pub events: u64,
+}
+
+/// A shaker amplitude scan (seed 004 Fig. 2).
+#[derive(Debug, Clone, Serialize)]
+pub struct AmplitudeScan {
+    pub points: Vec<AmplitudePoint>,
+    /// Amplitude of the highest truth efficiency (m).
+    pub peak_amplitude_m: Option<f64>,
+}
+
+/// What a power estimator reports for one simulated recording:
+/// (power in W, efficiency).
+pub type Measured = (f64, Option<f64>);
+
+/// Runs a driven experiment at each amplitude (in parallel), and measures
+/// each recording with `measure` (e.g. `gdamp::power`'s estimator).
+pub fn scan_amplitude(
+    exp: &Experiment,
+    amplitudes_m: &[f64],
+    progress: bool,
+    measure: &(dyn Fn(&super::ShakerRecord) -> Result<Measured> + Sync),
+) -> Result<AmplitudeScan> {
+    if exp.drive.is_none() {
+        return Err(Error::param("drive", "an amplitude scan needs a driven experiment (a [drive] section), e.g. --preset sack2013"));
+    }
+    let bar = progress.then(|| crate::progress::bar(amplitudes_m.len() as u64, "scan"));
+    let points: Vec<Result<AmplitudePoint>> = amplitudes_m
+        .par_iter()
+        .map(|&a| {
+            let mut e = exp.clone();
+            if let Some(d) = e.drive.as_mut() {
+                d.amplitude_m = a;
+            }
+            let r = simulate(&e, &SimOptions::default())?;
+            let rec = r
+                .shaker
+                .as_ref()
+                .ok_or_else(|| Error::invalid("driven run without records"))?;
+            let truth = rec
+                .truth
+                .clone()
+                .ok_or_else(|| Error::invalid("driven run without truth"))?;
+            let (p, eff) = measure(rec)?;
+            if let Some(b) = &bar {
+                b.inc(1);
+            }
+            Ok(AmplitudePoint {
+                amplitude_m: a,
+                gamma: truth.gamma,
+                efficiency_truth: truth.efficiency,
+                efficiency_measured: eff,
+                power_truth_w: truth.power_w,
+                power_measured_w: Some(p),
+                events: r.summary.events,
+            })
+        })
+        .collect();
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    let points = points.into_iter().collect::<Result<Vec<_>>>()?;
+    let peak = points
+        .iter()
+        .max_by(|a, b| a.efficiency_truth.total_cmp(&b.efficiency_truth))
+        .map(|p| p.amplitude_m);
+    Ok(AmplitudeScan {
+        points,
+        peak_amplitude_m: peak,
+    })
+}
+
+impl AmplitudeScan {
+    /// A plain-text table.
+    pub fn table(&self) -> String {
+        let mut s = String::from(
+            "amplitude_m   gamma   eff_truth  eff_measured  power_truth_w  power_measured_w\n",
+        );
+        for p in &self.points {
+            s.push_str(&format!(
+                "{:>11.4} {:>7.3} {:>11.4} {:>13} {:>14.5} {:>17}\n",
+                p.amplitude_m,
+                p.gamma,
+                p.efficiency_truth,
+                p.efficiency_measured
+                    .map(|e| format!("{e:.4}"))
+                    .unwrap_or_else(|| "-".into()),
+                p.power_truth_w,
+                p.power_measured_w
+                    .map(|e| format!("{e:.5}"))
+                    .unwrap_or_else(|| "-".into()),
+            ));
+        }
+        if let Some(a) = self.peak_amplitude_m {
+            s.push_str(&format!("efficiency peaks at A = {a:.4} m\n"));
+        }
+        s
+    }
+}
+
+/// Writes `amplitude_scan.csv` and `amplitude_scan.png` into `dir`.
+pub fn write_amplitude_scan(scan: &AmplitudeScan, dir: &Path) -> Result<()> {
+    crate::io::create_dir(dir)?;
+    super::output::write_csv(
+        &dir.join("amplitude_scan.csv"),
+        "amplitude_m,gamma,efficiency_truth,efficiency_measured,power_truth_w,power_measured_w",
+        scan.points.iter().map(|p| {
+            [
+                p.amplitude_m,
+                p.gamma,
+                p.efficiency_truth,
+                p.efficiency_measured.unwrap_or(f64::NAN),
+                p.power_truth_w,
+                p.power_measured_w.unwrap_or(f64::NAN),
+            ]
+        }),
+    )?;
+    let truth: Vec<(f64, f64)> = scan
+        .points
+        .iter()
+        .map(|p| (p.amplitude_m * 1e3, p.efficiency_truth))
+        .collect();
+    let measured: Vec<(f64, f64)> = scan
+        .points
+        .iter()
+        .filter_map(|p| p.efficiency_measured.map(|e| (p.amplitude_m * 1e3, e)))
+        .collect();
+    let chart = crate::plot::LineChart {
+        title: "Damping efficiency against drive amplitude".into(),
+        x_label: "amplitude A (mm)".into(),
+        y_label: "efficiency E / E_max".into(),
+        series: vec![
+            ("from collision losses (truth)".into(), 0, truth),
+            (
+                "from force and acceleration (gdamp power)".into(),
+                1,
+                measured,
+            ),
+        ],
+        markers: true,
+    };
+    crate::plot::save(dir.join("amplitude_scan.png"), 800, 500, &chart)
 }
