@@ -1,0 +1,763 @@
+//! The fast gradient Hough transform for circles (PHYSICS.md section 4), with
+//! sub-pixel refinement.
+//!
+//! # Method
+//!
+//! 1. **Gradient.** A 3x3 Sobel operator in integer arithmetic on the raw
+//!    8- or 16-bit rows. Its output divided by 8 is the brightness gradient in
+//!    grey levels per pixel.
+//! 2. **Threshold.** Pixels whose gradient magnitude exceeds the threshold are
+//!    edge pixels. By default the threshold is `threshold_sigmas` times the
+//!    noise of one gradient component, estimated robustly (median absolute
+//!    value of the horizontal gradient over a subsample of rows).
+//! 3. **Vote.** The gradient is the rim's outward normal for a dark disc on a
+//!    light background (the brightness rises going out), inward for a light
+//!    disc. Each edge pixel steps `r` px along the normal towards the centre
+//!    and votes in a flat accumulator of one cell per pixel, one accumulator
+//!    per polarity. For a radius range it votes at every whole radius.
+//! 4. **Peaks.** Cells whose 3x3 vote sum reaches `min_votes_fraction` of the
+//!    circumference `2 pi r` are candidates; non-maximum suppression keeps the
+//!    strongest within `min_distance_px`. The coarse centre is the vote-weighted
+//!    mean of the accumulator around the peak.
+//! 5. **Refine.** A Gauss-Newton fit, with Huber weights, of a disc image model
+//!    `B + A * clamp((r - rho)/w + 1/2, 0, 1)` (rho: distance of the pixel centre
+//!    from (cx, cy)) to the pixels of an annulus around the rim; pixels on or
+//!    inside a neighbouring detection are masked, so touching and half-hidden
+//!    discs keep the part of their rim that is theirs. The ramp is the exact
+//!    coverage of an axis-aligned straight edge when w = 1 px; w is fitted so that
+//!    blurred edges fit too. Candidates whose fit fails (no contrast, wrong
+//!    sign, drift by more than half a radius, radius outside the range) are
+//!    dropped.
+//!
+//! Coordinates follow the crate's image convention: pixel (col c, row r) is
+//! centred at (c, r), x right, y down.
+//!
+//! ```
+//! use gdamp::render::frames::{render_frame, Disc, FrameOptions, Scene};
+//! use gdamp::track::hough::{detect_circles, HoughOptions};
+//! let scene = Scene { width: 80, height: 60, discs: vec![Disc::new(40.3, 29.8, 10.0)], outline: None };
+//! let frame = render_frame(&scene, &FrameOptions::default(), 0).unwrap();
+//! let found = detect_circles(&frame, &HoughOptions::fixed(10.0)).unwrap();
+//! assert_eq!(found.len(), 1);
+//! assert!((found[0].x_px - 40.3).abs() < 0.1 && (found[0].y_px - 29.8).abs() < 0.1);
+//! ```
+
+use crate::error::{Error, Result};
+use crate::render::frames::{GrayFrame, Pixels, Polarity};
+
+/// Options of [`detect_circles`]. Lengths in px, levels in grey levels of the
+/// frame's own bit depth.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HoughOptions {
+    /// Smallest radius sought (px).
+    pub radius_min_px: f64,
+    /// Largest radius sought (px); equal to `radius_min_px` for a known radius.
+    pub radius_max_px: f64,
+    /// Disc polarity, or `None` to look for both.
+    pub polarity: Option<Polarity>,
+    /// Gradient magnitude threshold (grey levels per px); `None`: automatic.
+    pub edge_threshold: Option<f64>,
+    /// Automatic threshold: this many noise standard deviations of one
+    /// gradient component.
+    pub threshold_sigmas: f64,
+    /// A peak needs this fraction of 2 pi r votes (0.3: about a third of a rim).
+    pub min_votes_fraction: f64,
+    /// Two centres closer than this are one disc (px); `None`: 0.75 r_min.
+    pub min_distance_px: Option<f64>,
+    /// Sub-pixel refinement (true) or the coarse accumulator centres (false).
+    pub refine: bool,
+}
+
+impl HoughOptions {
+    /// Options for discs of one known radius.
+    pub fn fixed(radius_px: f64) -> Self {
+        Self::range(radius_px, radius_px)
+    }
+
+    /// Options for discs with radii in `[min, max]` px.
+    pub fn range(radius_min_px: f64, radius_max_px: f64) -> Self {
+        HoughOptions {
+            radius_min_px,
+            radius_max_px,
+            polarity: None,
+            edge_threshold: None,
+            threshold_sigmas: 3.0,
+            min_votes_fraction: 0.3,
+            min_distance_px: None,
+            refine: true,
+        }
+    }
+
+    /// Checks the options against a frame of `width` x `height` px.
+    pub fn validate(&self, width: usize, height: usize) -> Result<()> {
+        let (a, b) = (self.radius_min_px, self.radius_max_px);
+        if !(a.is_finite() && b.is_finite()) || a < 1.5 || b < a {
+            return Err(Error::param(
+                "radius",
+                format!("expected 1.5 <= min <= max px, got {a}:{b}"),
+            ));
+        }
+        let largest = 0.5 * width.max(height) as f64;
+        if a > largest {
+            return Err(Error::param(
+                "radius",
+                format!(
+                    "radius {a} px is larger than the {width}x{height} px frame can show (at most {largest} px)"
+                ),
+            ));
+        }
+        if !(self.min_votes_fraction > 0.0 && self.min_votes_fraction.is_finite()) {
+            return Err(Error::param("min_votes_fraction", "expected > 0"));
+        }
+        if let Some(t) = self.edge_threshold {
+            if !(t > 0.0 && t.is_finite()) {
+                return Err(Error::param("edge_threshold", "expected > 0 grey levels per px"));
+            }
+        }
+        if !(self.threshold_sigmas > 0.0) {
+            return Err(Error::param("threshold_sigmas", "expected > 0"));
+        }
+        Ok(())
+    }
+}
+
+/// One circle found.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Detection {
+    /// Centre, column coordinate (px).
+    pub x_px: f64,
+    /// Centre, row coordinate (px).
+    pub y_px: f64,
+    /// Radius (px).
+    pub r_px: f64,
+    /// Votes at the peak divided by the circumference 2 pi r (about 1 to 2
+    /// for a whole sharp rim, less for a partly hidden one).
+    pub score: f64,
+    /// Dark or light disc.
+    pub polarity: Polarity,
+}
+
+/// An edge pixel: position and raw Sobel components (8x grey levels per px).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Edge {
+    pub x: u32,
+    pub y: u32,
+    pub gx: i32,
+    pub gy: i32,
+}
+
+/// Sobel gradient and threshold of one frame: the edge pixels in raster order.
+pub(crate) struct EdgeMap {
+    pub edges: Vec<Edge>,
+    /// Index in `edges` of the first edge of each row (len height + 1).
+    pub row_start: Vec<usize>,
+}
+
+trait Level: Copy + Send + Sync {
+    fn i(self) -> i32;
+}
+impl Level for u8 {
+    #[inline(always)]
+    fn i(self) -> i32 {
+        self as i32
+    }
+}
+impl Level for u16 {
+    #[inline(always)]
+    fn i(self) -> i32 {
+        self as i32
+    }
+}
+
+/// Raw Sobel components for interior columns of one row into `gx`, `gy`
+/// (index = column; columns 0 and w-1 are left 0).
+#[inline]
+fn sobel_row<T: Level>(up: &[T], mid: &[T], dn: &[T], gx: &mut [i32], gy: &mut [i32]) {
+    let w = mid.len();
+    if w < 3 {
+        return;
+    }
+    let (gx, gy) = (&mut gx[1..w - 1], &mut gy[1..w - 1]);
+    let n = w - 2;
+    let (u0, u1, u2) = (&up[..n], &up[1..n + 1], &up[2..n + 2]);
+    let (m0, m2) = (&mid[..n], &mid[2..n + 2]);
+    let (d0, d1, d2) = (&dn[..n], &dn[1..n + 1], &dn[2..n + 2]);
+    for k in 0..n {
+        let x = (u2[k].i() + 2 * m2[k].i() + d2[k].i()) - (u0[k].i() + 2 * m0[k].i() + d0[k].i());
+        let y = (d0[k].i() + 2 * d1[k].i() + d2[k].i()) - (u0[k].i() + 2 * u1[k].i() + u2[k].i());
+        gx[k] = x;
+        gy[k] = y;
+    }
+}
+
+/// Noise standard deviation of one raw Sobel component, from the median
+/// absolute horizontal gradient over every 4th row.
+fn sobel_noise<T: Level>(px: &[T], w: usize, h: usize) -> f64 {
+    let mut vals: Vec<i32> = Vec::new();
+    let (mut gx, mut gy) = (vec![0i32; w], vec![0i32; w]);
+    let mut r = 1;
+    while r + 1 < h {
+        sobel_row(&px[(r - 1) * w..r * w], &px[r * w..(r + 1) * w], &px[(r + 1) * w..(r + 2) * w], &mut gx, &mut gy);
+        vals.extend(gx[1..w - 1].iter().map(|v| v.abs()));
+        r += 4;
+    }
+    if vals.is_empty() {
+        return 0.0;
+    }
+    let mid = vals.len() / 2;
+    let (_, m, _) = vals.select_nth_unstable(mid);
+    *m as f64 / 0.6745
+}
+
+fn edge_map_typed<T: Level>(px: &[T], w: usize, h: usize, thr_raw: f64) -> EdgeMap {
+    let thr2 = (thr_raw * thr_raw).min(i64::MAX as f64) as i64;
+    let mut edges = Vec::new();
+    let mut row_start = vec![0usize; h + 1];
+    let (mut gx, mut gy) = (vec![0i32; w], vec![0i32; w]);
+    let mut mag = vec![0i64; w];
+    for r in 0..h {
+        row_start[r] = edges.len();
+        if r == 0 || r + 1 >= h || w < 3 {
+            continue;
+        }
+        sobel_row(&px[(r - 1) * w..r * w], &px[r * w..(r + 1) * w], &px[(r + 1) * w..(r + 2) * w], &mut gx, &mut gy);
+        for ((m, &x), &y) in mag.iter_mut().zip(&gx).zip(&gy) {
+            *m = (x as i64) * (x as i64) + (y as i64) * (y as i64);
+        }
+        // Edges are sparse: skip 16 quiet pixels at a time.
+        for (c0, chunk) in mag.chunks(16).enumerate() {
+            if chunk.iter().all(|&m| m <= thr2) {
+                continue;
+            }
+            for (k, &m) in chunk.iter().enumerate() {
+                if m > thr2 {
+                    let c = c0 * 16 + k;
+                    if c >= 1 && c + 1 < w {
+                        edges.push(Edge {
+                            x: c as u32,
+                            y: r as u32,
+                            gx: gx[c],
+                            gy: gy[c],
+                        });
+                    }
+                }
+            }
+        }
+    }
+    row_start[h] = edges.len();
+    EdgeMap { edges, row_start }
+}
+
+/// The edge threshold actually used, in raw Sobel units (8x grey levels per px).
+fn raw_threshold(frame: &GrayFrame, opts: &HoughOptions) -> f64 {
+    let (w, h) = (frame.width, frame.height);
+    if let Some(t) = opts.edge_threshold {
+        return 8.0 * t;
+    }
+    let sigma = match &frame.pixels {
+        Pixels::U8(p) => sobel_noise(p, w, h),
+        Pixels::U16(p) => sobel_noise(p, w, h),
+    };
+    // Floor: 2 grey levels per px on the 8-bit scale, so a noiseless frame
+    // does not turn quantisation steps into edges.
+    let floor = 8.0 * 2.0 * frame.max_level() / 255.0;
+    (opts.threshold_sigmas * sigma).max(floor)
+}
+
+pub(crate) fn edge_map(frame: &GrayFrame, thr_raw: f64) -> EdgeMap {
+    let (w, h) = (frame.width, frame.height);
+    match &frame.pixels {
+        Pixels::U8(p) => edge_map_typed(p, w, h, thr_raw),
+        Pixels::U16(p) => edge_map_typed(p, w, h, thr_raw),
+    }
+}
+
+/// The radii voted at: every whole px from min to max (just `min` if fixed).
+fn vote_radii(opts: &HoughOptions) -> Vec<f32> {
+    let (a, b) = (opts.radius_min_px, opts.radius_max_px);
+    if b - a < 1e-9 {
+        return vec![a as f32];
+    }
+    let n = (b - a).ceil() as usize;
+    (0..=n).map(|k| (a + (b - a) * k as f64 / n as f64) as f32).collect()
+}
+
+/// Accumulates the votes of `edges` for one polarity (sign -1: dark discs,
+/// step against the gradient).
+fn vote(edges: &[Edge], w: usize, h: usize, radii: &[f32], sign: f32, acc: &mut [u16]) {
+    let (wf, hf) = (w as f32, h as f32);
+    for e in edges {
+        let (gx, gy) = (e.gx as f32, e.gy as f32);
+        let inv = 1.0 / (gx * gx + gy * gy).sqrt();
+        let (nx, ny) = (sign * gx * inv, sign * gy * inv);
+        let (x, y) = (e.x as f32, e.y as f32);
+        for &r in radii {
+            let cx = (x + r * nx + 0.5).floor();
+            let cy = (y + r * ny + 0.5).floor();
+            if cx >= 0.0 && cy >= 0.0 && cx < wf && cy < hf {
+                let i = cy as usize * w + cx as usize;
+                acc[i] = acc[i].saturating_add(1);
+            }
+        }
+    }
+}
+
+/// A peak of the accumulator before refinement.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Peak {
+    pub x: f64,
+    pub y: f64,
+    pub votes: u32,
+    pub polarity: Polarity,
+}
+
+fn sum3(acc: &[u16], w: usize, h: usize, c: usize, r: usize) -> u32 {
+    let mut s = 0u32;
+    for rr in r.saturating_sub(1)..=(r + 1).min(h - 1) {
+        for cc in c.saturating_sub(1)..=(c + 1).min(w - 1) {
+            s += acc[rr * w + cc] as u32;
+        }
+    }
+    s
+}
+
+/// Candidates (cells whose 3x3 sum reaches `min_votes`), strongest first,
+/// thinned by non-maximum suppression.
+fn find_peaks(acc: &[u16], w: usize, h: usize, min_votes: u32, min_dist: f64, polarity: Polarity) -> Vec<Peak> {
+    // A cell whose 3x3 sum reaches min_votes has a neighbour holding at least
+    // min_votes / 9: visit only the neighbourhoods of such cells (exact, and
+    // cheap because votes are concentrated).
+    let cell_min = (min_votes / 9).max(1) as u16;
+    let mut seeds: Vec<usize> = Vec::new();
+    for (r, row) in acc.chunks(w).enumerate() {
+        for (c0, chunk) in row.chunks(16).enumerate() {
+            if chunk.iter().all(|&v| v < cell_min) {
+                continue;
+            }
+            for (k, &v) in chunk.iter().enumerate() {
+                if v >= cell_min {
+                    let c = c0 * 16 + k;
+                    for rr in r.saturating_sub(1)..=(r + 1).min(h - 1) {
+                        for cc in c.saturating_sub(1)..=(c + 1).min(w - 1) {
+                            seeds.push(rr * w + cc);
+                        }
+                    }
+                }
+            }
+        }
+    }
+    seeds.sort_unstable();
+    seeds.dedup();
+    let mut cands: Vec<(u32, usize)> = Vec::new();
+    for i in seeds {
+        let s = sum3(acc, w, h, i % w, i / w);
+        if s >= min_votes {
+            cands.push((s, i));
+        }
+    }
+    // strongest first; ties by raster index so the order is deterministic
+    cands.sort_unstable_by(|a, b| b.0.cmp(&a.0).then(a.1.cmp(&b.1)));
+    nms(cands, w, min_dist, polarity)
+}
+
+fn nms(cands: Vec<(u32, usize)>, w: usize, min_dist: f64, polarity: Polarity) -> Vec<Peak> {
+    let mut out: Vec<Peak> = Vec::new();
+    let d2 = min_dist * min_dist;
+    for (s, i) in cands {
+        let (x, y) = ((i % w) as f64, (i / w) as f64);
+        if out.iter().all(|p| (p.x - x).powi(2) + (p.y - y).powi(2) >= d2) {
+            out.push(Peak {
+                x,
+                y,
+                votes: s,
+                polarity,
+            });
+        }
+    }
+    out
+}
+
+/// Vote-weighted mean position of the accumulator within `rad` px of a peak.
+fn vote_centroid(acc: &[u16], w: usize, h: usize, p: &Peak, rad: f64) -> (f64, f64) {
+    let (c, r) = (p.x as i64, p.y as i64);
+    let k = rad.ceil() as i64;
+    let (mut sx, mut sy, mut s) = (0.0, 0.0, 0.0);
+    for rr in (r - k).max(0)..=(r + k).min(h as i64 - 1) {
+        for cc in (c - k).max(0)..=(c + k).min(w as i64 - 1) {
+            let d2 = ((rr - r).pow(2) + (cc - c).pow(2)) as f64;
+            if d2 <= rad * rad {
+                let v = acc[rr as usize * w + cc as usize] as f64;
+                sx += v * cc as f64;
+                sy += v * rr as f64;
+                s += v;
+            }
+        }
+    }
+    if s > 0.0 {
+        (sx / s, sy / s)
+    } else {
+        (p.x, p.y)
+    }
+}
+
+/// Radius estimate for a range search: the most common distance of the
+/// radially pointing edge pixels from the centre, in 0.5 px bins.
+fn radius_mode(em: &EdgeMap, cx: f64, cy: f64, sign: f64, opts: &HoughOptions, h: usize) -> f64 {
+    let (a, b) = (opts.radius_min_px - 1.0, opts.radius_max_px + 1.0);
+    let nb = ((b - a) / 0.5).ceil() as usize + 1;
+    let mut hist = vec![0u32; nb];
+    let r0 = (cy - b - 1.0).floor().max(0.0) as usize;
+    let r1 = ((cy + b + 1.0).ceil() as usize).min(h.saturating_sub(1));
+    for e in &em.edges[em.row_start[r0.min(h)]..em.row_start[(r1 + 1).min(h)]] {
+        let (dx, dy) = (e.x as f64 - cx, e.y as f64 - cy);
+        let d = dx.hypot(dy);
+        if d < a || d > b || d == 0.0 {
+            continue;
+        }
+        let g = (e.gx as f64).hypot(e.gy as f64);
+        // outward normal of a dark disc is +gradient
+        let cos = -sign * (e.gx as f64 * dx + e.gy as f64 * dy) / (g * d);
+        if cos > 0.9 {
+            hist[((d - a) / 0.5) as usize] += 1;
+        }
+    }
+    // smooth over 3 bins, take the maximum
+    let mut best = (0u32, 0.5 * (opts.radius_min_px + opts.radius_max_px));
+    for i in 0..nb {
+        let s = hist[i] + if i > 0 { hist[i - 1] } else { 0 } + if i + 1 < nb { hist[i + 1] } else { 0 };
+        if s > best.0 {
+            best = (s, a + (i as f64 + 0.5) * 0.5);
+        }
+    }
+    best.1.clamp(opts.radius_min_px, opts.radius_max_px)
+}
+
+/// Circles of the coarse stage: accumulator peaks with vote-centroid centres
+/// and a first radius.
+pub(crate) fn coarse_circles(frame: &GrayFrame, opts: &HoughOptions) -> Result<(Vec<Detection>, EdgeMap)> {
+    let (w, h) = (frame.width, frame.height);
+    opts.validate(w, h)?;
+    let thr = raw_threshold(frame, opts);
+    let em = edge_map(frame, thr);
+    let radii = vote_radii(opts);
+    let polarities: &[Polarity] = match opts.polarity {
+        Some(Polarity::Dark) => &[Polarity::Dark],
+        Some(Polarity::Bright) => &[Polarity::Bright],
+        None => &[Polarity::Dark, Polarity::Bright],
+    };
+    let rmin = opts.radius_min_px;
+    let min_votes = (opts.min_votes_fraction * 2.0 * std::f64::consts::PI * rmin).ceil().max(3.0) as u32;
+    let min_dist = opts.min_distance_px.unwrap_or(0.75 * rmin);
+    let mut out = Vec::new();
+    let mut acc = vec![0u16; w * h];
+    for (k, &pol) in polarities.iter().enumerate() {
+        if k > 0 {
+            acc.iter_mut().for_each(|v| *v = 0);
+        }
+        let sign = if pol == Polarity::Dark { -1.0 } else { 1.0 };
+        vote(&em.edges, w, h, &radii, sign, &mut acc);
+        for p in find_peaks(&acc, w, h, min_votes, min_dist, pol) {
+            let (cx, cy) = vote_centroid(&acc, w, h, &p, (0.35 * rmin).max(2.0));
+            let r = if radii.len() == 1 {
+                rmin
+            } else {
+                radius_mode(&em, cx, cy, sign as f64, opts, h)
+            };
+            out.push(Detection {
+                x_px: cx,
+                y_px: cy,
+                r_px: r,
+                score: p.votes as f64 / (2.0 * std::f64::consts::PI * r),
+                polarity: pol,
+            });
+        }
+    }
+    if polarities.len() == 2 {
+        out = drop_opposite_overlaps(out);
+    }
+    Ok((out, em))
+}
+
+/// A light and a dark disc cannot overlap in the image: where peaks of the
+/// two polarities overlap, the weaker is a ghost (e.g. the light gap between
+/// packed dark beads) and is dropped.
+fn drop_opposite_overlaps(mut v: Vec<Detection>) -> Vec<Detection> {
+    v.sort_by(|a, b| {
+        b.score
+            .total_cmp(&a.score)
+            .then(a.y_px.total_cmp(&b.y_px))
+            .then(a.x_px.total_cmp(&b.x_px))
+    });
+    let mut out: Vec<Detection> = Vec::with_capacity(v.len());
+    for d in v {
+        let clash = out.iter().any(|o| {
+            o.polarity != d.polarity && (o.x_px - d.x_px).hypot(o.y_px - d.y_px) < o.r_px + d.r_px - 2.0
+        });
+        if !clash {
+            out.push(d);
+        }
+    }
+    out
+}
+
+/// Finds circles in a frame. See the module docs for the method.
+pub fn detect_circles(frame: &GrayFrame, opts: &HoughOptions) -> Result<Vec<Detection>> {
+    let (coarse, _em) = coarse_circles(frame, opts)?;
+    let found = if opts.refine {
+        refine_all(frame, &coarse, opts)
+    } else {
+        coarse
+    };
+    // Two peaks can refine onto one disc (a radius range votes rings around
+    // each centre; a ghost can show in the other polarity's map): keep the
+    // stronger of any two closer than the suppression distance.
+    let found = dedup(found, opts.min_distance_px.unwrap_or(0.75 * opts.radius_min_px));
+    Ok(found)
+}
+
+fn dedup(mut v: Vec<Detection>, min_dist: f64) -> Vec<Detection> {
+    // strongest first; ties by position so the result does not depend on input order
+    v.sort_by(|a, b| {
+        b.score
+            .total_cmp(&a.score)
+            .then(a.y_px.total_cmp(&b.y_px))
+            .then(a.x_px.total_cmp(&b.x_px))
+    });
+    let mut out: Vec<Detection> = Vec::new();
+    for d in v {
+        if out.iter().all(|o| (o.x_px - d.x_px).hypot(o.y_px - d.y_px) >= min_dist) {
+            out.push(d);
+        }
+    }
+    out.sort_by(|a, b| a.y_px.total_cmp(&b.y_px).then(a.x_px.total_cmp(&b.x_px)));
+    out
+}
+
+/// Refines every coarse circle; a circle's neighbours mask their pixels.
+fn refine_all(frame: &GrayFrame, coarse: &[Detection], opts: &HoughOptions) -> Vec<Detection> {
+    let mut out = Vec::with_capacity(coarse.len());
+    for (i, d) in coarse.iter().enumerate() {
+        let neigh: Vec<(f64, f64, f64)> = coarse
+            .iter()
+            .enumerate()
+            .filter(|&(j, o)| j != i && (o.x_px - d.x_px).hypot(o.y_px - d.y_px) < o.r_px + d.r_px + 6.0)
+            .map(|(_, o)| (o.x_px, o.y_px, o.r_px))
+            .collect();
+        if let Some(f) = refine_disc(frame, d, &neigh, opts) {
+            out.push(f);
+        }
+    }
+    out
+}
+
+/// Gauss-Newton fit of the disc model around one coarse circle.
+fn refine_disc(frame: &GrayFrame, d: &Detection, neigh: &[(f64, f64, f64)], opts: &HoughOptions) -> Option<Detection> {
+    let (w, h) = (frame.width as i64, frame.height as i64);
+    let (mut cx, mut cy, mut r) = (d.x_px, d.y_px, d.r_px);
+    let sign = if d.polarity == Polarity::Dark { -1.0 } else { 1.0 };
+    // initial levels: median outside and inside the rim
+    let ring = |lo: f64, hi: f64| -> Option<f64> {
+        let mut v = Vec::new();
+        let k = hi.ceil() as i64;
+        for rr in (cy as i64 - k).max(0)..=(cy as i64 + k).min(h - 1) {
+            for cc in (cx as i64 - k).max(0)..=(cx as i64 + k).min(w - 1) {
+                let rho = (cc as f64 - cx).hypot(rr as f64 - cy);
+                if rho >= lo && rho <= hi && !masked(cc as f64, rr as f64, neigh) {
+                    v.push(frame.get(cc as usize, rr as usize));
+                }
+            }
+        }
+        if v.is_empty() {
+            return None;
+        }
+        let m = v.len() / 2;
+        v.select_nth_unstable_by(m, |a, b| a.total_cmp(b));
+        Some(v[m])
+    };
+    let mut bg = ring(r + 1.5, r + 3.0)?;
+    let inner = ring(0.0, (r - 1.5).max(0.8))?;
+    let mut amp = inner - bg;
+    if amp * sign <= 0.0 {
+        return None;
+    }
+    let mut wr = 1.0f64;
+    let mut scale = f64::INFINITY;
+    let mut res: Vec<f64> = Vec::new();
+    let mut rows: Vec<[f64; 6]> = Vec::new();
+    for _iter in 0..12 {
+        let band = 2.5 + wr;
+        let k = (r + band).ceil() as i64;
+        res.clear();
+        rows.clear();
+        for rr in (cy.round() as i64 - k).max(0)..=(cy.round() as i64 + k).min(h - 1) {
+            for cc in (cx.round() as i64 - k).max(0)..=(cx.round() as i64 + k).min(w - 1) {
+                let (x, y) = (cc as f64, rr as f64);
+                let (dx, dy) = (x - cx, y - cy);
+                let rho = dx.hypot(dy);
+                if (rho - r).abs() > band || rho < 1e-9 || masked(x, y, neigh) {
+                    continue;
+                }
+                let u = (r - rho) / wr;
+                let (e, de) = if u <= -0.5 {
+                    (0.0, 0.0)
+                } else if u >= 0.5 {
+                    (1.0, 0.0)
+                } else {
+                    (u + 0.5, 1.0)
+                };
+                let model = bg + amp * e;
+                res.push(frame.get(cc as usize, rr as usize) - model);
+                let g = amp * de / wr;
+                rows.push([g * dx / rho, g * dy / rho, g, 1.0, e, -amp * de * u / wr]);
+            }
+        }
+        if rows.len() < 12 {
+            return None;
+        }
+        // Huber weights, scale from the median absolute residual
+        let mut absr: Vec<f64> = res.iter().map(|v| v.abs()).collect();
+        let m = absr.len() / 2;
+        absr.select_nth_unstable_by(m, |a, b| a.total_cmp(b));
+        scale = (1.4826 * absr[m]).max(1e-6 * frame.max_level());
+        let kh = 2.0 * scale;
+        let mut jtj = [[0.0f64; 6]; 6];
+        let mut jtr = [0.0f64; 6];
+        for (j, &rv) in rows.iter().zip(&res) {
+            let wt = if rv.abs() <= kh { 1.0 } else { kh / rv.abs() };
+            for a in 0..6 {
+                jtr[a] += wt * j[a] * rv;
+                for b in a..6 {
+                    jtj[a][b] += wt * j[a] * j[b];
+                }
+            }
+        }
+        for a in 0..6 {
+            for b in 0..a {
+                jtj[a][b] = jtj[b][a];
+            }
+            jtj[a][a] *= 1.0 + 1e-6;
+            jtj[a][a] += 1e-12;
+        }
+        let delta = solve6(jtj, jtr)?;
+        // limit the step so one iteration cannot jump off the disc
+        let step = delta[0].hypot(delta[1]).max(delta[2].abs());
+        let lim = 0.25 * r.max(4.0);
+        let f = if step > lim { lim / step } else { 1.0 };
+        cx += f * delta[0];
+        cy += f * delta[1];
+        r += f * delta[2];
+        bg += f * delta[3];
+        amp += f * delta[4];
+        wr = (wr + f * delta[5]).clamp(0.3, (0.5 * r).max(0.3));
+        if !(cx.is_finite() && cy.is_finite() && r > 0.5) {
+            return None;
+        }
+        if step < 1e-4 {
+            break;
+        }
+    }
+    let moved = (cx - d.x_px).hypot(cy - d.y_px);
+    let in_range = r >= opts.radius_min_px - 1.0 && r <= opts.radius_max_px + 1.0;
+    // a disc must stand out from the residual noise of its own fit (a ghost
+    // in an empty gap fits with zero contrast)
+    if amp * sign < 3.0 * scale || moved > 0.5 * d.r_px || !in_range {
+        return None;
+    }
+    Some(Detection {
+        x_px: cx,
+        y_px: cy,
+        r_px: r,
+        score: d.score,
+        polarity: d.polarity,
+    })
+}
+
+#[inline]
+fn masked(x: f64, y: f64, neigh: &[(f64, f64, f64)]) -> bool {
+    neigh
+        .iter()
+        .any(|&(nx, ny, nr)| (x - nx).powi(2) + (y - ny).powi(2) < (nr + 1.0).powi(2))
+}
+
+/// Solves a symmetric positive definite 6x6 system by Cholesky.
+fn solve6(a: [[f64; 6]; 6], b: [f64; 6]) -> Option<[f64; 6]> {
+    let m = nalgebra::Matrix6::from_fn(|i, j| a[i][j]);
+    let v = nalgebra::Vector6::from_column_slice(&b);
+    let x = m.cholesky()?.solve(&v);
+    let out = [x[0], x[1], x[2], x[3], x[4], x[5]];
+    out.iter().all(|v| v.is_finite()).then_some(out)
+}
+
+/// The slow, obviously right twin of the coarse stage: a floating-point Sobel
+/// at every pixel through [`GrayFrame::get`], votes into a floating map, 3x3
+/// sums at every cell, brute-force suppression. Returns the peaks (no
+/// refinement) and the vote map, for comparison with the fast path.
+pub fn reference_accumulator(frame: &GrayFrame, opts: &HoughOptions, polarity: Polarity) -> Result<(Vec<(f64, f64, u32)>, Vec<u32>)> {
+    let (w, h) = (frame.width, frame.height);
+    opts.validate(w, h)?;
+    let thr = raw_threshold(frame, opts);
+    let radii = vote_radii(opts);
+    let sign = if polarity == Polarity::Dark { -1.0f32 } else { 1.0 };
+    let mut acc = vec![0u32; w * h];
+    for r in 1..h.saturating_sub(1) {
+        for c in 1..w.saturating_sub(1) {
+            let p = |dc: i64, dr: i64| frame.get((c as i64 + dc) as usize, (r as i64 + dr) as usize);
+            let gx = p(1, -1) + 2.0 * p(1, 0) + p(1, 1) - p(-1, -1) - 2.0 * p(-1, 0) - p(-1, 1);
+            let gy = p(-1, 1) + 2.0 * p(0, 1) + p(1, 1) - p(-1, -1) - 2.0 * p(0, -1) - p(1, -1);
+            if gx * gx + gy * gy <= (thr * thr).floor() {
+                continue;
+            }
+            // the same f32 arithmetic as the fast path, so that votes land in the same cells
+            let (gxf, gyf) = (gx as f32, gy as f32);
+            let inv = 1.0 / (gxf * gxf + gyf * gyf).sqrt();
+            for &rad in &radii {
+                let vx = c as f32 + rad * sign * gxf * inv;
+                let vy = r as f32 + rad * sign * gyf * inv;
+                let (ix, iy) = ((vx + 0.5).floor(), (vy + 0.5).floor());
+                if ix >= 0.0 && iy >= 0.0 && (ix as usize) < w && (iy as usize) < h {
+                    acc[iy as usize * w + ix as usize] += 1;
+                }
+            }
+        }
+    }
+    let min_votes = (opts.min_votes_fraction * 2.0 * std::f64::consts::PI * opts.radius_min_px).ceil().max(3.0) as u32;
+    let mut cands = Vec::new();
+    for r in 0..h {
+        for c in 0..w {
+            let mut s = 0;
+            for rr in r.saturating_sub(1)..=(r + 1).min(h - 1) {
+                for cc in c.saturating_sub(1)..=(c + 1).min(w - 1) {
+                    s += acc[rr * w + cc];
+                }
+            }
+            if s >= min_votes {
+                cands.push((s, r * w + c));
+            }
+        }
+    }
+    cands.sort_by(|a, b| b.0.cmp(&a.0).then(a.1.cmp(&b.1)));
+    let md = opts.min_distance_px.unwrap_or(0.75 * opts.radius_min_px);
+    let peaks = nms(cands, w, md, polarity)
+        .into_iter()
+        .map(|p| (p.x, p.y, p.votes))
+        .collect();
+    Ok((peaks, acc))
+}
+
+/// The fast path's vote map for one polarity (for tests against
+/// [`reference_accumulator`]).
+pub fn fast_accumulator(frame: &GrayFrame, opts: &HoughOptions, polarity: Polarity) -> Result<(Vec<(f64, f64, u32)>, Vec<u16>)> {
+    let (w, h) = (frame.width, frame.height);
+    opts.validate(w, h)?;
+    let em = edge_map(frame, raw_threshold(frame, opts));
+    let mut acc = vec![0u16; w * h];
+    let sign = if polarity == Polarity::Dark { -1.0 } else { 1.0 };
+    vote(&em.edges, w, h, &vote_radii(opts), sign, &mut acc);
+    let min_votes = (opts.min_votes_fraction * 2.0 * std::f64::consts::PI * opts.radius_min_px).ceil().max(3.0) as u32;
+    let md = opts.min_distance_px.unwrap_or(0.75 * opts.radius_min_px);
+    let peaks = find_peaks(&acc, w, h, min_votes, md, polarity)
+        .into_iter()
+        .map(|p| (p.x, p.y, p.votes))
+        .collect();
+    Ok((peaks, acc))
+}
