@@ -9,5 +9,6 @@
 
 pub mod hough;
 pub mod score;
+pub mod walls;
 
 pub use hough::{detect_circles, Detection, HoughOptions};
