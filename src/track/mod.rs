@@ -8,6 +8,7 @@
 //! x to the right, y down.
 
 pub mod hough;
+pub mod link;
 pub mod score;
 pub mod walls;
 
