@@ -617,3 +617,290 @@ mod tests {
         assert_ne!(render_frame(&scene, &o, 3).unwrap(), render_frame(&scene, &o, 4).unwrap());
     }
 }
+
+/// Options of [`render_run`]. `None` fields take the experiment's camera.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RenderOptions {
+    /// Frame rate (frames per second); `None`: the experiment's camera.fps.
+    pub fps: Option<f64>,
+    /// Image scale (m per px); `None`: the experiment's camera.scale_m_per_px.
+    pub scale_m_per_px: Option<f64>,
+    /// Exposure time (s): objects blur over their motion during it (0: sharp).
+    pub exposure_s: f64,
+    /// Levels, illumination, noise, seed and bit depth.
+    pub frame: FrameOptions,
+    /// Thickness of the box walls as drawn (m).
+    pub wall_m: f64,
+    /// Free border around the box's travel (px).
+    pub margin_px: f64,
+    /// Render at most this many seconds of the run (`None`: all of it).
+    pub duration_s: Option<f64>,
+    /// Worker threads (0: all cores).
+    pub threads: usize,
+    /// Show a progress bar on stderr.
+    pub progress: bool,
+}
+
+impl Default for RenderOptions {
+    fn default() -> Self {
+        RenderOptions {
+            fps: None,
+            scale_m_per_px: None,
+            exposure_s: 0.0,
+            frame: FrameOptions::default(),
+            wall_m: 0.005,
+            margin_px: 12.0,
+            duration_s: None,
+            threads: 0,
+            progress: false,
+        }
+    }
+}
+
+/// What [`render_run`] wrote.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct RenderSummary {
+    /// Frames written.
+    pub frames: usize,
+    /// Frame width (px).
+    pub width_px: usize,
+    /// Frame height (px).
+    pub height_px: usize,
+    /// Bead radius (px).
+    pub bead_radius_px: f64,
+    /// Frame rate used (frames per second).
+    pub fps: f64,
+    /// Scale used (m per px).
+    pub scale_m_per_px: f64,
+}
+
+/// Positions of every bead at one sample time (index = bead id).
+struct Sample {
+    t_s: f64,
+    xyz: Vec<[f64; 3]>,
+}
+
+fn read_particles(path: &std::path::Path) -> Result<Vec<Sample>> {
+    use crate::io::{read_table, ColumnSpec};
+    if !path.exists() {
+        return Err(Error::file(path, "missing: run `gdamp simulate` with --particles to record bead positions"));
+    }
+    let t = read_table(
+        path,
+        &[
+            ColumnSpec::required(&["t_s"]),
+            ColumnSpec::required(&["id"]),
+            ColumnSpec::required(&["x_m"]),
+            ColumnSpec::required(&["y_m"]),
+            ColumnSpec::required(&["z_m"]),
+        ],
+    )?;
+    let (ts, ids, xs, ys, zs) = (t.column(0), t.column(1), t.column(2), t.column(3), t.column(4));
+    let mut out: Vec<Sample> = Vec::new();
+    for i in 0..t.len() {
+        if ids[i] < 0.0 || ids[i].fract() != 0.0 || ids[i] > 1e7 {
+            return Err(Error::parse(path, t.line_of(i), format!("id must be a whole number >= 0, got {}", ids[i])));
+        }
+        let id = ids[i] as usize;
+        if out.last().is_none_or(|s| s.t_s != ts[i]) {
+            if let Some(s) = out.last() {
+                if ts[i] < s.t_s {
+                    return Err(Error::parse(path, t.line_of(i), format!("time {} s goes backwards (previous {} s)", ts[i], s.t_s)));
+                }
+            }
+            out.push(Sample { t_s: ts[i], xyz: Vec::new() });
+        }
+        let s = out.last_mut().expect("pushed");
+        if s.xyz.len() <= id {
+            s.xyz.resize(id + 1, [f64::NAN; 3]);
+        }
+        s.xyz[id] = [xs[i], ys[i], zs[i]];
+    }
+    if out.is_empty() {
+        return Err(Error::file(path, "no bead positions"));
+    }
+    Ok(out)
+}
+
+/// Linear interpolation in a sorted time series; clamps at the ends.
+fn interp(ts: &[f64], t: f64) -> (usize, f64) {
+    if t <= ts[0] {
+        return (0, 0.0);
+    }
+    let n = ts.len();
+    if t >= ts[n - 1] {
+        return (n - 1, 0.0);
+    }
+    let k = ts.partition_point(|&x| x <= t) - 1;
+    let f = (t - ts[k]) / (ts[k + 1] - ts[k]);
+    (k, f)
+}
+
+/// Renders the camera's view of the simulation run in `sim_dir`
+/// (`run.json`, `trajectory.csv`, `particles.csv`) into `out_dir`:
+/// `000000.png ...`, `camera.toml`, `truth.csv`
+/// (`frame,id,x_px,y_px,r_px,visible_fraction`) and `box_truth.csv`
+/// (`frame,x_px,y_px,left_px,right_px`). Frame k shows time k / fps; its
+/// exposure is centred on that time and the truth is the position then.
+pub fn render_run(sim_dir: &std::path::Path, out_dir: &std::path::Path, opts: &RenderOptions) -> Result<RenderSummary> {
+    use crate::io::{read_table, ColumnSpec};
+    use rayon::prelude::*;
+    use std::io::Write;
+    opts.frame.validate()?;
+    let run_path = sim_dir.join("run.json");
+    let text = std::fs::read_to_string(&run_path).map_err(|e| Error::io(&run_path, e))?;
+    let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| Error::file(&run_path, format!("not JSON: {e}")))?;
+    let exp: crate::config::Experiment = serde_json::from_value(
+        v.get("experiment").cloned().ok_or_else(|| Error::file(&run_path, "no `experiment` object"))?,
+    )
+    .map_err(|e| Error::file(&run_path, format!("bad `experiment`: {e}")))?;
+    let fps = opts.fps.unwrap_or(exp.camera.fps);
+    let scale = opts.scale_m_per_px.unwrap_or(exp.camera.scale_m_per_px);
+    if !(fps.is_finite() && fps > 0.0) {
+        return Err(Error::param("fps", format!("expected > 0, got {fps}")));
+    }
+    if !(scale.is_finite() && scale > 0.0) {
+        return Err(Error::param("scale-m-per-px", format!("expected > 0, got {scale}")));
+    }
+    if !(opts.exposure_s >= 0.0 && opts.exposure_s.is_finite()) {
+        return Err(Error::param("exposure-s", "expected >= 0 s"));
+    }
+    let traj_path = sim_dir.join("trajectory.csv");
+    let traj = read_table(&traj_path, &[ColumnSpec::required(&["t_s"]), ColumnSpec::required(&["box_x_m"])])?;
+    let (tt, bx) = (traj.column(0).to_vec(), traj.column(1).to_vec());
+    for i in 1..tt.len() {
+        if tt[i] <= tt[i - 1] {
+            return Err(Error::parse(&traj_path, traj.line_of(i), "t_s must increase"));
+        }
+    }
+    let parts = read_particles(&sim_dir.join("particles.csv"))?;
+    let pt: Vec<f64> = parts.iter().map(|s| s.t_s).collect();
+    let n_beads = parts.iter().map(|s| s.xyz.len()).max().unwrap_or(0);
+
+    let l = exp.container.length_m;
+    let wid = exp.container.width_m;
+    let wall = opts.wall_m;
+    let radius_px = 0.5 * exp.particles.diameter_m / scale;
+    let xmin = bx.iter().cloned().fold(f64::INFINITY, f64::min) - 0.5 * l - wall;
+    let xmax = bx.iter().cloned().fold(f64::NEG_INFINITY, f64::max) + 0.5 * l + wall;
+    let width = ((xmax - xmin) / scale + 2.0 * opts.margin_px).ceil() as usize;
+    let height = ((wid + 2.0 * wall) / scale + 2.0 * opts.margin_px).ceil() as usize;
+    if width * height > 200_000_000 {
+        return Err(Error::param("scale-m-per-px", format!("frames of {width}x{height} px are too large")));
+    }
+    let ox = opts.margin_px - xmin / scale;
+    let oy = 0.5 * (height as f64 - 1.0);
+    let t_end = opts.duration_s.map_or(tt[tt.len() - 1], |d| d.min(tt[tt.len() - 1]));
+    let n_frames = (t_end * fps + 1e-9).floor() as usize + 1;
+
+    let box_at = |t: f64| -> f64 {
+        let (k, f) = interp(&tt, t);
+        if f == 0.0 { bx[k] } else { bx[k] + f * (bx[k + 1] - bx[k]) }
+    };
+    let beads_at = |t: f64| -> Vec<[f64; 3]> {
+        let (k, f) = interp(&pt, t);
+        let a = &parts[k].xyz;
+        let b = &parts[(k + 1).min(parts.len() - 1)].xyz;
+        (0..n_beads)
+            .map(|i| {
+                let pa = a.get(i).copied().unwrap_or([f64::NAN; 3]);
+                let pb = b.get(i).copied().unwrap_or(pa);
+                [0, 1, 2].map(|j| pa[j] + f * (pb[j] - pa[j]))
+            })
+            .collect()
+    };
+    let scene_at = |k: usize| -> Scene {
+        let t = k as f64 / fps;
+        let (t0, t1) = (t - 0.5 * opts.exposure_s, t + 0.5 * opts.exposure_s);
+        let (b, b0, b1) = (box_at(t), box_at(t0), box_at(t1));
+        let (p, p0, p1) = (beads_at(t), beads_at(t0), beads_at(t1));
+        let discs = (0..n_beads)
+            .filter(|&i| p[i][0].is_finite())
+            .map(|i| Disc {
+                x_px: ox + p[i][0] / scale,
+                y_px: oy + p[i][1] / scale,
+                r_px: radius_px,
+                z: p[i][2],
+                blur_dx_px: (p1[i][0] - p0[i][0]) / scale,
+                blur_dy_px: (p1[i][1] - p0[i][1]) / scale,
+            })
+            .collect();
+        Scene {
+            width,
+            height,
+            discs,
+            outline: Some(BoxOutline {
+                left_px: ox + (b - 0.5 * l) / scale,
+                right_px: ox + (b + 0.5 * l) / scale,
+                top_px: oy - 0.5 * wid / scale,
+                bottom_px: oy + 0.5 * wid / scale,
+                end_wall_px: wall / scale,
+                side_wall_px: wall / scale,
+                blur_dx_px: (b1 - b0) / scale,
+            }),
+        }
+    };
+
+    crate::io::create_dir(out_dir)?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(opts.threads)
+        .build()
+        .map_err(|e| Error::invalid(format!("cannot start worker threads: {e}")))?;
+    let mut truth = crate::io::AtomicFile::create(out_dir.join("truth.csv"))?;
+    let mut box_truth = crate::io::AtomicFile::create(out_dir.join("box_truth.csv"))?;
+    let werr = |n: &str, e: std::io::Error| Error::io(out_dir.join(n), e);
+    writeln!(truth, "frame,id,x_px,y_px,r_px,visible_fraction").map_err(|e| werr("truth.csv", e))?;
+    writeln!(box_truth, "frame,x_px,y_px,left_px,right_px").map_err(|e| werr("box_truth.csv", e))?;
+    let bar = if opts.progress { indicatif::ProgressBar::new(n_frames as u64) } else { indicatif::ProgressBar::hidden() };
+    let chunk = 64;
+    for c0 in (0..n_frames).step_by(chunk) {
+        let ks: Vec<usize> = (c0..(c0 + chunk).min(n_frames)).collect();
+        let rows: Vec<Result<(Scene, Vec<f64>)>> = pool.install(|| {
+            ks.par_iter()
+                .map(|&k| {
+                    let scene = scene_at(k);
+                    let frame = render_frame(&scene, &opts.frame, k as u64)?;
+                    crate::track::frames_io::write_png(&out_dir.join(format!("{k:06}.png")), &frame)?;
+                    let vis = visible_fractions(&scene);
+                    Ok((scene, vis))
+                })
+                .collect()
+        });
+        for (k, r) in ks.iter().zip(rows) {
+            let (scene, vis) = r?;
+            let ids: Vec<usize> = (0..n_beads).filter(|&i| beads_at(*k as f64 / fps)[i][0].is_finite()).collect();
+            for ((d, v), id) in scene.discs.iter().zip(&vis).zip(ids) {
+                writeln!(truth, "{k},{id},{},{},{},{}", d.x_px, d.y_px, d.r_px, v).map_err(|e| werr("truth.csv", e))?;
+            }
+            if let Some(ob) = &scene.outline {
+                let (cx, cy) = ob.centre();
+                writeln!(box_truth, "{k},{cx},{cy},{},{}", ob.left_px, ob.right_px).map_err(|e| werr("box_truth.csv", e))?;
+            }
+            bar.inc(1);
+        }
+    }
+    bar.finish_and_clear();
+    truth.commit()?;
+    box_truth.commit()?;
+    crate::track::frames_io::Camera {
+        fps,
+        scale_m_per_px: scale,
+        origin_x_px: ox,
+        origin_y_px: oy,
+        polarity: opts.frame.polarity,
+        bead_radius_px: radius_px,
+        width_px: Some(width),
+        height_px: Some(height),
+        bits: Some(opts.frame.bits),
+        exposure_s: Some(opts.exposure_s),
+    }
+    .write(&out_dir.join("camera.toml"))?;
+    Ok(RenderSummary {
+        frames: n_frames,
+        width_px: width,
+        height_px: height,
+        bead_radius_px: radius_px,
+        fps,
+        scale_m_per_px: scale,
+    })
+}

@@ -85,12 +85,18 @@ fn inner_faces(sums: &[f64], k: usize) -> Option<(usize, usize)> {
         let v = sign * d[i];
         v >= frac * peak && v >= sign * d[i - 1] && v > sign * d[i + 1]
     };
-    let rises: Vec<usize> = (1..n - 1).filter(|&i| ext(i, 1.0, 0.5)).collect();
-    let falls: Vec<usize> = (1..n - 1).filter(|&i| ext(i, -1.0, 0.5)).collect();
+    let rises: Vec<usize> = (1..n - 1).filter(|&i| ext(i, 1.0, 0.15)).collect();
+    let falls: Vec<usize> = (1..n - 1).filter(|&i| ext(i, -1.0, 0.15)).collect();
+    // inner faces between f and g: the first rise after f, then the last fall before g
+    let inner = |f: usize, g: usize| -> Option<(usize, usize)> {
+        let a = rises.iter().copied().find(|&i| i > f + 2 && i < g)?;
+        let b = falls.iter().copied().rev().find(|&i| i < g.saturating_sub(2) && i > a + 4)?;
+        Some((a, b))
+    };
     let mut best: Option<(f64, usize, usize)> = None;
-    for &f in &falls {
-        for &g in &rises {
-            if g > f + 8 {
+    for &f in falls.iter().filter(|&&i| -d[i] >= 0.5 * peak) {
+        for &g in rises.iter().filter(|&&i| d[i] >= 0.5 * peak) {
+            if g > f + 8 && inner(f, g).is_some() {
                 let s = d[g] - d[f];
                 if best.is_none_or(|(bs, _, _)| s > bs) {
                     best = Some((s, f, g));
@@ -99,8 +105,7 @@ fn inner_faces(sums: &[f64], k: usize) -> Option<(usize, usize)> {
         }
     }
     let (_, f, g) = best?;
-    let a = (f + 1..g).find(|&i| ext(i, 1.0, 0.15))?;
-    let b = (a + 1..g).rev().find(|&i| ext(i, -1.0, 0.15))?;
+    let (a, b) = inner(f, g)?;
     (b > a + 4).then_some((a, b))
 }
 
