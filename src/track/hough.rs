@@ -154,15 +154,19 @@ pub(crate) struct EdgeMap {
 }
 
 trait Level: Copy + Send + Sync {
+    /// 8-bit levels: squared Sobel magnitudes fit in i32 (at most 2 x 1020^2).
+    const NARROW: bool;
     fn i(self) -> i32;
 }
 impl Level for u8 {
+    const NARROW: bool = true;
     #[inline(always)]
     fn i(self) -> i32 {
         self as i32
     }
 }
 impl Level for u16 {
+    const NARROW: bool = false;
     #[inline(always)]
     fn i(self) -> i32 {
         self as i32
@@ -191,7 +195,7 @@ fn sobel_row<T: Level>(up: &[T], mid: &[T], dn: &[T], gx: &mut [i32], gy: &mut [
 }
 
 /// Noise standard deviation of one raw Sobel component, from the median
-/// absolute horizontal gradient over every 4th row.
+/// absolute horizontal gradient over every 16th row.
 fn sobel_noise<T: Level>(px: &[T], w: usize, h: usize) -> f64 {
     let mut vals: Vec<i32> = Vec::new();
     let (mut gx, mut gy) = (vec![0i32; w], vec![0i32; w]);
@@ -199,7 +203,7 @@ fn sobel_noise<T: Level>(px: &[T], w: usize, h: usize) -> f64 {
     while r + 1 < h {
         sobel_row(&px[(r - 1) * w..r * w], &px[r * w..(r + 1) * w], &px[(r + 1) * w..(r + 2) * w], &mut gx, &mut gy);
         vals.extend(gx[1..w - 1].iter().map(|v| v.abs()));
-        r += 4;
+        r += 16;
     }
     if vals.is_empty() {
         return 0.0;
@@ -211,35 +215,40 @@ fn sobel_noise<T: Level>(px: &[T], w: usize, h: usize) -> f64 {
 
 fn edge_map_typed<T: Level>(px: &[T], w: usize, h: usize, thr_raw: f64) -> EdgeMap {
     let thr2 = (thr_raw * thr_raw).min(i64::MAX as f64) as i64;
+    let thr2_32 = thr2.min(i32::MAX as i64) as i32;
     let mut edges = Vec::new();
     let mut row_start = vec![0usize; h + 1];
     let (mut gx, mut gy) = (vec![0i32; w], vec![0i32; w]);
-    let mut mag = vec![0i64; w];
+    let mut hot = vec![false; w];
     for r in 0..h {
         row_start[r] = edges.len();
         if r == 0 || r + 1 >= h || w < 3 {
             continue;
         }
         sobel_row(&px[(r - 1) * w..r * w], &px[r * w..(r + 1) * w], &px[(r + 1) * w..(r + 2) * w], &mut gx, &mut gy);
-        for ((m, &x), &y) in mag.iter_mut().zip(&gx).zip(&gy) {
-            *m = (x as i64) * (x as i64) + (y as i64) * (y as i64);
+        // branch-free threshold over the row (vectorises), then a sparse scan
+        if T::NARROW {
+            for ((o, &x), &y) in hot.iter_mut().zip(&gx).zip(&gy) {
+                *o = x * x + y * y > thr2_32;
+            }
+        } else {
+            for ((o, &x), &y) in hot.iter_mut().zip(&gx).zip(&gy) {
+                *o = (x as i64) * (x as i64) + (y as i64) * (y as i64) > thr2;
+            }
         }
-        // Edges are sparse: skip 16 quiet pixels at a time.
-        for (c0, chunk) in mag.chunks(16).enumerate() {
-            if chunk.iter().all(|&m| m <= thr2) {
+        for (c0, chunk) in hot.chunks(32).enumerate() {
+            if !chunk.iter().any(|&b| b) {
                 continue;
             }
-            for (k, &m) in chunk.iter().enumerate() {
-                if m > thr2 {
-                    let c = c0 * 16 + k;
-                    if c >= 1 && c + 1 < w {
-                        edges.push(Edge {
-                            x: c as u32,
-                            y: r as u32,
-                            gx: gx[c],
-                            gy: gy[c],
-                        });
-                    }
+            for (k, &b) in chunk.iter().enumerate() {
+                let c = c0 * 32 + k;
+                if b && c >= 1 && c + 1 < w {
+                    edges.push(Edge {
+                        x: c as u32,
+                        y: r as u32,
+                        gx: gx[c],
+                        gy: gy[c],
+                    });
                 }
             }
         }
@@ -511,7 +520,12 @@ pub fn detect_circles(frame: &GrayFrame, opts: &HoughOptions) -> Result<Vec<Dete
     // Two peaks can refine onto one disc (a radius range votes rings around
     // each centre; a ghost can show in the other polarity's map): keep the
     // stronger of any two closer than the suppression distance.
-    let found = dedup(found, opts.min_distance_px.unwrap_or(0.75 * opts.radius_min_px));
+    let mut found = dedup(found, opts.min_distance_px.unwrap_or(0.75 * opts.radius_min_px));
+    if opts.polarity.is_none() {
+        // refined circles of opposite polarity may not overlap either
+        found = drop_opposite_overlaps(found);
+        found.sort_by(|a, b| a.y_px.total_cmp(&b.y_px).then(a.x_px.total_cmp(&b.x_px)));
+    }
     Ok(found)
 }
 
@@ -550,84 +564,106 @@ fn refine_all(frame: &GrayFrame, coarse: &[Detection], opts: &HoughOptions) -> V
     out
 }
 
-/// Gauss-Newton fit of the disc model around one coarse circle.
-fn refine_disc(frame: &GrayFrame, d: &Detection, neigh: &[(f64, f64, f64)], opts: &HoughOptions) -> Option<Detection> {
+/// Unmasked pixels (x, y, level) with `lo <= rho <= hi` from (cx, cy).
+fn gather(frame: &GrayFrame, cx: f64, cy: f64, lo: f64, hi: f64, neigh: &[(f64, f64, f64)], out: &mut Vec<(f64, f64, f64)>) {
+    out.clear();
     let (w, h) = (frame.width as i64, frame.height as i64);
-    let (mut cx, mut cy, mut r) = (d.x_px, d.y_px, d.r_px);
-    let sign = if d.polarity == Polarity::Dark { -1.0 } else { 1.0 };
-    // initial levels: median outside and inside the rim
-    let ring = |lo: f64, hi: f64| -> Option<f64> {
-        let mut v = Vec::new();
-        let k = hi.ceil() as i64;
-        for rr in (cy as i64 - k).max(0)..=(cy as i64 + k).min(h - 1) {
-            for cc in (cx as i64 - k).max(0)..=(cx as i64 + k).min(w - 1) {
-                let rho = (cc as f64 - cx).hypot(rr as f64 - cy);
-                if rho >= lo && rho <= hi && !masked(cc as f64, rr as f64, neigh) {
-                    v.push(frame.get(cc as usize, rr as usize));
-                }
+    let k = hi.ceil() as i64 + 1;
+    let (c0, r0) = (cx.round() as i64, cy.round() as i64);
+    let (lo2, hi2) = (lo.max(0.0).powi(2), hi * hi);
+    for rr in (r0 - k).max(0)..=(r0 + k).min(h - 1) {
+        let dy = rr as f64 - cy;
+        for cc in (c0 - k).max(0)..=(c0 + k).min(w - 1) {
+            let dx = cc as f64 - cx;
+            let d2 = dx * dx + dy * dy;
+            if d2 >= lo2 && d2 <= hi2 && !masked(cc as f64, rr as f64, neigh) {
+                out.push((cc as f64, rr as f64, frame.get(cc as usize, rr as usize)));
             }
         }
-        if v.is_empty() {
-            return None;
-        }
-        let m = v.len() / 2;
-        v.select_nth_unstable_by(m, |a, b| a.total_cmp(b));
-        Some(v[m])
-    };
-    let mut bg = ring(r + 1.5, r + 3.0)?;
-    let inner = ring(0.0, (r - 1.5).max(0.8))?;
+    }
+}
+
+fn median_of(v: &mut [f64]) -> Option<f64> {
+    if v.is_empty() {
+        return None;
+    }
+    let m = v.len() / 2;
+    v.select_nth_unstable_by(m, |a, b| a.total_cmp(b));
+    Some(v[m])
+}
+
+/// Gauss-Newton fit of the disc model around one coarse circle.
+fn refine_disc(frame: &GrayFrame, d: &Detection, neigh: &[(f64, f64, f64)], opts: &HoughOptions) -> Option<Detection> {
+    let (mut cx, mut cy, mut r) = (d.x_px, d.y_px, d.r_px);
+    let sign = if d.polarity == Polarity::Dark { -1.0 } else { 1.0 };
+    let mut px: Vec<(f64, f64, f64)> = Vec::new();
+    // initial levels: medians outside and inside the rim
+    gather(frame, cx, cy, r + 1.5, r + 3.0, neigh, &mut px);
+    let mut bg = median_of(&mut px.iter().map(|p| p.2).collect::<Vec<_>>())?;
+    gather(frame, cx, cy, 0.0, (r - 1.5).max(0.8), neigh, &mut px);
+    let inner = median_of(&mut px.iter().map(|p| p.2).collect::<Vec<_>>())?;
     let mut amp = inner - bg;
     if amp * sign <= 0.0 {
         return None;
     }
     let mut wr = 1.0f64;
     let mut scale = f64::INFINITY;
-    let mut res: Vec<f64> = Vec::new();
-    let mut rows: Vec<[f64; 6]> = Vec::new();
-    for _iter in 0..12 {
+    // the pixels are gathered once around the start, wide enough for the
+    // band, and again only if the centre wanders off
+    let margin = 2.0;
+    let mut gathered_at = (cx, cy, r);
+    let gather_band = |r: f64, wr: f64| (r - 2.5 - wr - margin, r + 2.5 + wr + margin);
+    let (lo, hi) = gather_band(r, wr);
+    gather(frame, cx, cy, lo, hi, neigh, &mut px);
+    let mut res: Vec<f64> = Vec::with_capacity(px.len());
+    let mut rows: Vec<[f64; 6]> = Vec::with_capacity(px.len());
+    for iter in 0..15 {
         let band = 2.5 + wr;
-        let k = (r + band).ceil() as i64;
+        let (g0, g1, g2) = gathered_at;
+        if (cx - g0).hypot(cy - g1) + (r - g2).abs() > margin - 0.25 {
+            let (lo, hi) = gather_band(r, wr);
+            gather(frame, cx, cy, lo, hi, neigh, &mut px);
+            gathered_at = (cx, cy, r);
+        }
         res.clear();
         rows.clear();
-        for rr in (cy.round() as i64 - k).max(0)..=(cy.round() as i64 + k).min(h - 1) {
-            for cc in (cx.round() as i64 - k).max(0)..=(cx.round() as i64 + k).min(w - 1) {
-                let (x, y) = (cc as f64, rr as f64);
-                let (dx, dy) = (x - cx, y - cy);
-                let rho = dx.hypot(dy);
-                if (rho - r).abs() > band || rho < 1e-9 || masked(x, y, neigh) {
-                    continue;
-                }
-                let u = (r - rho) / wr;
-                let (e, de) = if u <= -0.5 {
-                    (0.0, 0.0)
-                } else if u >= 0.5 {
-                    (1.0, 0.0)
-                } else {
-                    (u + 0.5, 1.0)
-                };
-                let model = bg + amp * e;
-                res.push(frame.get(cc as usize, rr as usize) - model);
-                let g = amp * de / wr;
-                rows.push([g * dx / rho, g * dy / rho, g, 1.0, e, -amp * de * u / wr]);
+        for &(x, y, v) in &px {
+            let (dx, dy) = (x - cx, y - cy);
+            let rho = (dx * dx + dy * dy).sqrt();
+            if (rho - r).abs() > band || rho < 1e-9 {
+                continue;
             }
+            let u = (r - rho) / wr;
+            let (e, de) = if u <= -0.5 {
+                (0.0, 0.0)
+            } else if u >= 0.5 {
+                (1.0, 0.0)
+            } else {
+                (u + 0.5, 1.0)
+            };
+            res.push(v - (bg + amp * e));
+            let g = amp * de / wr;
+            rows.push([g * dx / rho, g * dy / rho, g, 1.0, e, -amp * de * u / wr]);
         }
         if rows.len() < 12 {
             return None;
         }
-        // Huber weights, scale from the median absolute residual
-        let mut absr: Vec<f64> = res.iter().map(|v| v.abs()).collect();
-        let m = absr.len() / 2;
-        absr.select_nth_unstable_by(m, |a, b| a.total_cmp(b));
-        scale = (1.4826 * absr[m]).max(1e-6 * frame.max_level());
+        // Huber weights; the scale (robust residual sigma) is settled after
+        // the first iterations
+        if iter < 3 {
+            let mut absr: Vec<f64> = res.iter().map(|v| v.abs()).collect();
+            scale = (1.4826 * median_of(&mut absr)?).max(1e-6 * frame.max_level());
+        }
         let kh = 2.0 * scale;
         let mut jtj = [[0.0f64; 6]; 6];
         let mut jtr = [0.0f64; 6];
         for (j, &rv) in rows.iter().zip(&res) {
             let wt = if rv.abs() <= kh { 1.0 } else { kh / rv.abs() };
             for a in 0..6 {
-                jtr[a] += wt * j[a] * rv;
+                let wa = wt * j[a];
+                jtr[a] += wa * rv;
                 for b in a..6 {
-                    jtj[a][b] += wt * j[a] * j[b];
+                    jtj[a][b] += wa * j[b];
                 }
             }
         }
@@ -652,7 +688,7 @@ fn refine_disc(frame: &GrayFrame, d: &Detection, neigh: &[(f64, f64, f64)], opts
         if !(cx.is_finite() && cy.is_finite() && r > 0.5) {
             return None;
         }
-        if step < 1e-4 {
+        if step < 2e-4 && iter >= 2 {
             break;
         }
     }
