@@ -337,7 +337,8 @@ fn find_peaks(acc: &[u16], w: usize, h: usize, min_votes: u32, min_dist: f64, po
     // min_votes / 9: visit only the neighbourhoods of such cells (exact, and
     // cheap because votes are concentrated).
     let cell_min = (min_votes / 9).max(1) as u16;
-    let mut seeds: Vec<usize> = Vec::new();
+    let mut seen = vec![false; w * h];
+    let mut cands: Vec<(u32, usize)> = Vec::new();
     for (r, row) in acc.chunks(w).enumerate() {
         for (c0, chunk) in row.chunks(16).enumerate() {
             if chunk.iter().all(|&v| v < cell_min) {
@@ -348,20 +349,18 @@ fn find_peaks(acc: &[u16], w: usize, h: usize, min_votes: u32, min_dist: f64, po
                     let c = c0 * 16 + k;
                     for rr in r.saturating_sub(1)..=(r + 1).min(h - 1) {
                         for cc in c.saturating_sub(1)..=(c + 1).min(w - 1) {
-                            seeds.push(rr * w + cc);
+                            let i = rr * w + cc;
+                            if !seen[i] {
+                                seen[i] = true;
+                                let s = sum3(acc, w, h, cc, rr);
+                                if s >= min_votes {
+                                    cands.push((s, i));
+                                }
+                            }
                         }
                     }
                 }
             }
-        }
-    }
-    seeds.sort_unstable();
-    seeds.dedup();
-    let mut cands: Vec<(u32, usize)> = Vec::new();
-    for i in seeds {
-        let s = sum3(acc, w, h, i % w, i / w);
-        if s >= min_votes {
-            cands.push((s, i));
         }
     }
     // strongest first; ties by raster index so the order is deterministic
@@ -369,12 +368,30 @@ fn find_peaks(acc: &[u16], w: usize, h: usize, min_votes: u32, min_dist: f64, po
     nms(cands, w, min_dist, polarity)
 }
 
+/// Greedy non-maximum suppression of candidates sorted strongest first;
+/// accepted peaks are bucketed in a grid of `min_dist` cells so each test
+/// looks at the 3x3 buckets around it only.
 fn nms(cands: Vec<(u32, usize)>, w: usize, min_dist: f64, polarity: Polarity) -> Vec<Peak> {
     let mut out: Vec<Peak> = Vec::new();
     let d2 = min_dist * min_dist;
+    let cell = min_dist.max(1.0);
+    let mut grid: std::collections::HashMap<(i64, i64), Vec<usize>> = std::collections::HashMap::new();
     for (s, i) in cands {
         let (x, y) = ((i % w) as f64, (i / w) as f64);
-        if out.iter().all(|p| (p.x - x).powi(2) + (p.y - y).powi(2) >= d2) {
+        let (gx, gy) = ((x / cell).floor() as i64, (y / cell).floor() as i64);
+        let mut free = true;
+        'outer: for bx in gx - 1..=gx + 1 {
+            for by in gy - 1..=gy + 1 {
+                if let Some(list) = grid.get(&(bx, by)) {
+                    if list.iter().any(|&k| (out[k].x - x).powi(2) + (out[k].y - y).powi(2) < d2) {
+                        free = false;
+                        break 'outer;
+                    }
+                }
+            }
+        }
+        if free {
+            grid.entry((gx, gy)).or_default().push(out.len());
             out.push(Peak {
                 x,
                 y,
@@ -612,13 +629,13 @@ fn refine_disc(frame: &GrayFrame, d: &Detection, neigh: &[(f64, f64, f64)], opts
     // band, and again only if the centre wanders off
     let margin = 2.0;
     let mut gathered_at = (cx, cy, r);
-    let gather_band = |r: f64, wr: f64| (r - 2.5 - wr - margin, r + 2.5 + wr + margin);
+    let gather_band = |r: f64, wr: f64| (r - 1.5 - wr - margin, r + 1.5 + wr + margin);
     let (lo, hi) = gather_band(r, wr);
     gather(frame, cx, cy, lo, hi, neigh, &mut px);
     let mut res: Vec<f64> = Vec::with_capacity(px.len());
     let mut rows: Vec<[f64; 6]> = Vec::with_capacity(px.len());
     for iter in 0..15 {
-        let band = 2.5 + wr;
+        let band = 1.5 + wr;
         let (g0, g1, g2) = gathered_at;
         if (cx - g0).hypot(cy - g1) + (r - g2).abs() > margin - 0.25 {
             let (lo, hi) = gather_band(r, wr);
@@ -688,7 +705,7 @@ fn refine_disc(frame: &GrayFrame, d: &Detection, neigh: &[(f64, f64, f64)], opts
         if !(cx.is_finite() && cy.is_finite() && r > 0.5) {
             return None;
         }
-        if step < 2e-4 && iter >= 2 {
+        if step < 1e-3 && iter >= 2 {
             break;
         }
     }
