@@ -436,11 +436,11 @@ fn radius_mode(em: &EdgeMap, cx: f64, cy: f64, sign: f64, opts: &HoughOptions, h
     let r1 = ((cy + b + 1.0).ceil() as usize).min(h.saturating_sub(1));
     for e in &em.edges[em.row_start[r0.min(h)]..em.row_start[(r1 + 1).min(h)]] {
         let (dx, dy) = (e.x as f64 - cx, e.y as f64 - cy);
-        let d = dx.hypot(dy);
+        let d = (dx * dx + dy * dy).sqrt();
         if d < a || d > b || d == 0.0 {
             continue;
         }
-        let g = (e.gx as f64).hypot(e.gy as f64);
+        let g = ((e.gx as f64).powi(2) + (e.gy as f64).powi(2)).sqrt();
         // outward normal of a dark disc is +gradient
         let cos = -sign * (e.gx as f64 * dx + e.gy as f64 * dy) / (g * d);
         if cos > 0.9 {
@@ -517,7 +517,7 @@ fn drop_opposite_overlaps(mut v: Vec<Detection>) -> Vec<Detection> {
     let mut out: Vec<Detection> = Vec::with_capacity(v.len());
     for d in v {
         let clash = out.iter().any(|o| {
-            o.polarity != d.polarity && (o.x_px - d.x_px).hypot(o.y_px - d.y_px) < o.r_px + d.r_px - 2.0
+            o.polarity != d.polarity && dist2(o, &d) < (o.r_px + d.r_px - 2.0).max(0.0).powi(2)
         });
         if !clash {
             out.push(d);
@@ -556,7 +556,7 @@ fn dedup(mut v: Vec<Detection>, min_dist: f64) -> Vec<Detection> {
     });
     let mut out: Vec<Detection> = Vec::new();
     for d in v {
-        if out.iter().all(|o| (o.x_px - d.x_px).hypot(o.y_px - d.y_px) >= min_dist) {
+        if out.iter().all(|o| dist2(o, &d) >= min_dist * min_dist) {
             out.push(d);
         }
     }
@@ -571,7 +571,7 @@ fn refine_all(frame: &GrayFrame, coarse: &[Detection], opts: &HoughOptions) -> V
         let neigh: Vec<(f64, f64, f64)> = coarse
             .iter()
             .enumerate()
-            .filter(|&(j, o)| j != i && (o.x_px - d.x_px).hypot(o.y_px - d.y_px) < o.r_px + d.r_px + 6.0)
+            .filter(|&(j, o)| j != i && dist2(o, d) < (o.r_px + d.r_px + 6.0).powi(2))
             .map(|(_, o)| (o.x_px, o.y_px, o.r_px))
             .collect();
         if let Some(f) = refine_disc(frame, d, &neigh, opts) {
@@ -637,7 +637,7 @@ fn refine_disc(frame: &GrayFrame, d: &Detection, neigh: &[(f64, f64, f64)], opts
     for iter in 0..15 {
         let band = 1.5 + wr;
         let (g0, g1, g2) = gathered_at;
-        if (cx - g0).hypot(cy - g1) + (r - g2).abs() > margin - 0.25 {
+        if ((cx - g0).powi(2) + (cy - g1).powi(2)).sqrt() + (r - g2).abs() > margin - 0.25 {
             let (lo, hi) = gather_band(r, wr);
             gather(frame, cx, cy, lo, hi, neigh, &mut px);
             gathered_at = (cx, cy, r);
@@ -693,7 +693,7 @@ fn refine_disc(frame: &GrayFrame, d: &Detection, neigh: &[(f64, f64, f64)], opts
         }
         let delta = solve6(jtj, jtr)?;
         // limit the step so one iteration cannot jump off the disc
-        let step = delta[0].hypot(delta[1]).max(delta[2].abs());
+        let step = (delta[0] * delta[0] + delta[1] * delta[1]).sqrt().max(delta[2].abs());
         let lim = 0.25 * r.max(4.0);
         let f = if step > lim { lim / step } else { 1.0 };
         cx += f * delta[0];
@@ -709,7 +709,7 @@ fn refine_disc(frame: &GrayFrame, d: &Detection, neigh: &[(f64, f64, f64)], opts
             break;
         }
     }
-    let moved = (cx - d.x_px).hypot(cy - d.y_px);
+    let moved = ((cx - d.x_px).powi(2) + (cy - d.y_px).powi(2)).sqrt();
     let in_range = r >= opts.radius_min_px - 1.0 && r <= opts.radius_max_px + 1.0;
     // a disc must stand out from the residual noise of its own fit (a ghost
     // in an empty gap fits with zero contrast)
@@ -723,6 +723,12 @@ fn refine_disc(frame: &GrayFrame, d: &Detection, neigh: &[(f64, f64, f64)], opts
         score: d.score,
         polarity: d.polarity,
     })
+}
+
+/// Squared distance between two detections' centres (px^2).
+#[inline]
+fn dist2(a: &Detection, b: &Detection) -> f64 {
+    (a.x_px - b.x_px).powi(2) + (a.y_px - b.y_px).powi(2)
 }
 
 #[inline]
