@@ -78,6 +78,10 @@ pub struct SpringConfig {
     /// Spring constant (N/m).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub k_n_m: Option<f64>,
+    /// Linear dashpot on the box, c in F = -c v (N s/m): air drag, spring
+    /// losses (the `viscous-damping` extension). 0 by default.
+    #[serde(default)]
+    pub damping_n_s_m: f64,
 }
 
 /// Prescribed sinusoidal motion of the enclosure.
@@ -91,6 +95,14 @@ pub struct DriveConfig {
     /// Mass of the enclosure, which adds M_enc a to the measured force (kg).
     #[serde(default)]
     pub enclosure_mass_kg: f64,
+    /// Time before the sensors start recording (s); the recording starts at
+    /// the first whole drive period after it, so the transient is left out.
+    #[serde(default = "default_transient")]
+    pub transient_s: f64,
+}
+
+fn default_transient() -> f64 {
+    2.0
 }
 
 /// The beads: all alike.
@@ -121,7 +133,7 @@ pub struct RestitutionConfig {
 }
 
 fn default_collapse_speed() -> f64 {
-    1e-4
+    0.01
 }
 
 /// How the beads start.
@@ -145,6 +157,10 @@ pub struct InitialConfig {
     /// Initial arrangement of the beads.
     #[serde(default)]
     pub arrangement: Arrangement,
+    /// Optional CSV of bead centres relative to the box centre
+    /// (`x_m,y_m,z_m`, one row per bead), used instead of `arrangement`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub positions_csv: Option<std::path::PathBuf>,
 }
 
 /// Run length, output sampling and random seed.
@@ -211,15 +227,19 @@ impl Default for CameraConfig {
 }
 
 /// Names of the built-in presets.
-pub const PRESETS: &[&str] = &["bannerman2011"];
+pub const PRESETS: &[&str] = &["bannerman2011", "sack2013"];
 
 /// The built-in preset `name`.
 pub fn preset(name: &str) -> Result<Experiment> {
     match name {
         "bannerman2011" => Ok(bannerman2011()),
+        "sack2013" => Ok(sack2013()),
         _ => Err(Error::param(
             "preset",
-            format!("unknown preset `{name}`: expected one of {}", PRESETS.join(", ")),
+            format!(
+                "unknown preset `{name}`: expected one of {}",
+                PRESETS.join(", ")
+            ),
         )),
     }
 }
@@ -227,7 +247,9 @@ pub fn preset(name: &str) -> Result<Experiment> {
 fn bannerman2011() -> Experiment {
     Experiment {
         name: "bannerman2011".into(),
-        description: "Seed 000: Bannerman et al., PRE 84, 011301 (2011), microgravity free-decay damper".into(),
+        description:
+            "Seed 000: Bannerman et al., PRE 84, 011301 (2011), microgravity free-decay damper"
+                .into(),
         container: BoxConfig {
             length_m: 0.040,
             width_m: 0.052,
@@ -237,6 +259,7 @@ fn bannerman2011() -> Experiment {
         spring: SpringConfig {
             unloaded_hz: Some(1.23),
             k_n_m: None,
+            damping_n_s_m: 0.0,
         },
         drive: None,
         particles: ParticleConfig {
@@ -253,8 +276,57 @@ fn bannerman2011() -> Experiment {
         initial: InitialConfig {
             amplitude_m: 0.1075,
             arrangement: Arrangement::Collected,
+            positions_csv: None,
         },
         run: RunConfig::default(),
+        camera: CameraConfig::default(),
+    }
+}
+
+/// Seed 004 (after Sack et al. 2013): the microgravity shaker damper, a
+/// 100 x 50 x 50 mm box driven along its length at 4 Hz, 473 steel beads of
+/// 4 mm (7800 kg/m^3), no gravity. The beads start collected on one end wall.
+fn sack2013() -> Experiment {
+    let d = 0.004;
+    let m = 7800.0 * std::f64::consts::PI / 6.0 * d * d * d;
+    Experiment {
+        name: "sack2013".into(),
+        description:
+            "Seed 004: Sack et al. microgravity shaker damper, 473 steel beads of 4 mm, 4 Hz".into(),
+        container: BoxConfig {
+            length_m: 0.100,
+            width_m: 0.050,
+            height_m: 0.050,
+            mass_kg: 0.5,
+        },
+        spring: SpringConfig::default(),
+        drive: Some(DriveConfig {
+            freq_hz: 4.0,
+            amplitude_m: 0.03,
+            enclosure_mass_kg: 0.0,
+            transient_s: default_transient(),
+        }),
+        particles: ParticleConfig {
+            n: 473,
+            diameter_m: d,
+            mass_kg: m,
+        },
+        restitution: RestitutionConfig {
+            e_pp: 0.75,
+            e_pw: 0.76,
+            elastic_below_m_s: default_collapse_speed(),
+        },
+        gravity_m_s2: [0.0; 3],
+        initial: InitialConfig {
+            amplitude_m: 0.0,
+            arrangement: Arrangement::Collected,
+            positions_csv: None,
+        },
+        run: RunConfig {
+            duration_s: 7.0,
+            sample_hz: 40_000.0,
+            seed: 1,
+        },
         camera: CameraConfig::default(),
     }
 }
@@ -271,6 +343,7 @@ pub struct Overrides {
     pub particle_mass_kg: Option<f64>,
     pub unloaded_hz: Option<f64>,
     pub spring_k_n_m: Option<f64>,
+    pub spring_damping_n_s_m: Option<f64>,
     pub e_pp: Option<f64>,
     pub e_pw: Option<f64>,
     pub elastic_below_m_s: Option<f64>,
@@ -280,6 +353,7 @@ pub struct Overrides {
     pub sample_hz: Option<f64>,
     pub seed: Option<u64>,
     pub initial: Option<Arrangement>,
+    pub positions_csv: Option<std::path::PathBuf>,
     pub drive_hz: Option<f64>,
     pub enclosure_mass_kg: Option<f64>,
 }
@@ -304,10 +378,11 @@ impl Experiment {
             match e.span() {
                 Some(span) => {
                     let line = text[..span.start.min(text.len())].matches('\n').count() as u64 + 1;
+                    let shown = text.lines().nth(line as usize - 1).unwrap_or("").trim();
                     Error::Parse {
                         path: "<experiment>".into(),
                         line,
-                        msg,
+                        msg: format!("{msg} in `{shown}`"),
                     }
                 }
                 None => Error::invalid(msg),
@@ -344,6 +419,7 @@ impl Experiment {
             self.spring.k_n_m = Some(k);
             self.spring.unloaded_hz = None;
         }
+        set!(self.spring.damping_n_s_m, o.spring_damping_n_s_m);
         set!(self.restitution.e_pp, o.e_pp);
         set!(self.restitution.e_pw, o.e_pw);
         set!(self.restitution.elastic_below_m_s, o.elastic_below_m_s);
@@ -352,6 +428,9 @@ impl Experiment {
         set!(self.run.sample_hz, o.sample_hz);
         set!(self.run.seed, o.seed);
         set!(self.initial.arrangement, o.initial);
+        if let Some(p) = &o.positions_csv {
+            self.initial.positions_csv = Some(p.clone());
+        }
         match &mut self.drive {
             Some(d) => {
                 set!(d.amplitude_m, o.amplitude_m);
@@ -388,7 +467,10 @@ impl Experiment {
             if v.is_finite() && v > 0.0 {
                 Ok(())
             } else {
-                Err(Error::param(key, format!("must be a positive number, got {v}")))
+                Err(Error::param(
+                    key,
+                    format!("must be a positive number, got {v}"),
+                ))
             }
         }
         fn unit(key: &str, v: f64) -> Result<()> {
@@ -451,7 +533,28 @@ impl Experiment {
             Some(d) => {
                 positive("drive.freq_hz", d.freq_hz)?;
                 if !(d.amplitude_m.is_finite() && d.amplitude_m >= 0.0) {
-                    return Err(Error::param("drive.amplitude_m", format!("must be >= 0, got {}", d.amplitude_m)));
+                    return Err(Error::param(
+                        "drive.amplitude_m",
+                        format!("must be >= 0, got {}", d.amplitude_m),
+                    ));
+                }
+                if !(d.transient_s.is_finite() && d.transient_s >= 0.0) {
+                    return Err(Error::param(
+                        "drive.transient_s",
+                        format!("must be >= 0, got {}", d.transient_s),
+                    ));
+                }
+                let period = 1.0 / d.freq_hz;
+                let start = (d.transient_s / period).ceil() * period;
+                if self.run.duration_s < start + 2.0 * period {
+                    return Err(Error::param(
+                        "run.duration_s",
+                        format!(
+                            "a driven run needs at least two drive periods after the transient: {} s < {} s",
+                            self.run.duration_s,
+                            start + 2.0 * period
+                        ),
+                    ));
                 }
                 if !(d.enclosure_mass_kg.is_finite() && d.enclosure_mass_kg >= 0.0) {
                     return Err(Error::param(
@@ -474,8 +577,19 @@ impl Experiment {
                     (Some(k), None) => positive("spring.k_n_m", k)?,
                     (None, Some(f)) => positive("spring.unloaded_hz", f)?,
                 }
+                let c = self.spring.damping_n_s_m;
+                let critical = 2.0 * (self.spring_k_n_m() * self.container.mass_kg).sqrt();
+                if !(c.is_finite() && c >= 0.0 && c < critical) {
+                    return Err(Error::param(
+                        "spring.damping_n_s_m",
+                        format!("must lie in [0, {critical:.4}) (below critical damping), got {c}"),
+                    ));
+                }
                 if !self.initial.amplitude_m.is_finite() {
-                    return Err(Error::param("initial.amplitude_m", "must be a finite number"));
+                    return Err(Error::param(
+                        "initial.amplitude_m",
+                        "must be a finite number",
+                    ));
                 }
             }
         }
@@ -497,7 +611,11 @@ mod tests {
         let back = Experiment::from_toml(&e.to_toml()).unwrap();
         assert_eq!(e, back);
         e.validate().unwrap();
-        assert!((e.spring_k_n_m() - 25.92).abs() < 0.01, "{}", e.spring_k_n_m());
+        assert!(
+            (e.spring_k_n_m() - 25.92).abs() < 0.01,
+            "{}",
+            e.spring_k_n_m()
+        );
         assert!((e.loaded_hz() - 1.061).abs() < 1e-3, "{}", e.loaded_hz());
     }
 
@@ -515,7 +633,11 @@ mod tests {
     fn validation_names_the_key() {
         let mut e = preset("bannerman2011").unwrap();
         e.container.mass_kg = -1.0;
-        assert!(e.validate().unwrap_err().to_string().contains("box.mass_kg"));
+        assert!(e
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("box.mass_kg"));
         let mut e = preset("bannerman2011").unwrap();
         e.restitution.e_pp = 1.2;
         assert!(e.validate().unwrap_err().to_string().contains("e_pp"));
