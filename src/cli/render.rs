@@ -66,6 +66,9 @@ pub struct Cmd {
     /// Thickness of the box walls as drawn (m).
     #[arg(long, value_name = "M", default_value_t = 0.005)]
     pub wall_m: f64,
+    /// Depth cue: the farthest beads show this fraction less contrast than the nearest.
+    #[arg(long, value_name = "FRACTION", default_value_t = 0.5)]
+    pub depth_shading: f64,
     /// Render only the first S seconds of the run.
     #[arg(long, value_name = "S")]
     pub duration_s: Option<f64>,
@@ -101,6 +104,7 @@ pub fn run(a: Cmd) -> anyhow::Result<()> {
             bits: a.bits,
         },
         wall_m: a.wall_m,
+        depth_shading: a.depth_shading,
         duration_s: a.duration_s,
         threads: a.threads,
         progress: !a.json,

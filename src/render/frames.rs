@@ -131,6 +131,9 @@ pub struct Disc {
     pub blur_dx_px: f64,
     /// Displacement during the exposure along y (px).
     pub blur_dy_px: f64,
+    /// Fraction of the full contrast this disc shows (1: as dark, or light,
+    /// as the walls; less for a farther bead under depth shading).
+    pub shade: f64,
 }
 
 impl Disc {
@@ -143,6 +146,7 @@ impl Disc {
             z: 0.0,
             blur_dx_px: 0.0,
             blur_dy_px: 0.0,
+            shade: 1.0,
         }
     }
 }
@@ -378,7 +382,13 @@ fn blur_steps(len: f64) -> usize {
     ((len * 4.0).ceil() as usize).max(1)
 }
 
-/// Object coverage alpha in [0, 1] of every pixel (row-major), before levels and noise.
+/// Object coverage alpha in [0, 1] of every pixel (row-major), before levels
+/// and noise, weighted by each disc's [`Disc::shade`].
+///
+/// When all discs have the same shade, coverages are summed and clamped
+/// (exact for objects that do not overlap). Otherwise the discs are
+/// composited far to near ("over": `m = m (1 - a) + shade a`), so a nearer
+/// disc covers a farther one with its own level.
 pub fn coverage_map(scene: &Scene) -> Vec<f64> {
     let (w, h) = (scene.width, scene.height);
     let mut alpha = vec![0.0; w * h];
@@ -391,23 +401,47 @@ pub fn coverage_map(scene: &Scene) -> Vec<f64> {
             }
         }
     }
-    for d in &scene.discs {
+    let uniform = scene.discs.windows(2).all(|p| p[0].shade == p[1].shade);
+    let draw = |buf: &mut Vec<f64>, d: &Disc| {
         let n = blur_steps(d.blur_dx_px.hypot(d.blur_dy_px));
         for k in 0..n {
             let f = if n == 1 { 0.0 } else { (k as f64 + 0.5) / n as f64 - 0.5 };
-            add_disc(
-                &mut alpha,
-                w,
-                h,
-                d.x_px + f * d.blur_dx_px,
-                d.y_px + f * d.blur_dy_px,
-                d.r_px,
-                1.0 / n as f64,
-            );
+            add_disc(buf, w, h, d.x_px + f * d.blur_dx_px, d.y_px + f * d.blur_dy_px, d.r_px, 1.0 / n as f64);
+        }
+    };
+    if uniform {
+        let shade = scene.discs.first().map_or(1.0, |d| d.shade);
+        let mut discs = vec![0.0; w * h];
+        for d in &scene.discs {
+            draw(&mut discs, d);
+        }
+        for (a, b) in alpha.iter_mut().zip(&discs) {
+            *a = a.min(1.0) + shade * b.min(1.0);
+        }
+    } else {
+        let mut order: Vec<usize> = (0..scene.discs.len()).collect();
+        order.sort_by(|&i, &j| scene.discs[i].z.total_cmp(&scene.discs[j].z).then(i.cmp(&j)));
+        let mut scratch = vec![0.0; w * h];
+        for i in order {
+            let d = &scene.discs[i];
+            draw(&mut scratch, d);
+            let reach = d.r_px + 0.5 * d.blur_dx_px.hypot(d.blur_dy_px) + 2.0;
+            let c0 = (d.x_px - reach).floor().max(0.0) as usize;
+            let r0 = (d.y_px - reach).floor().max(0.0) as usize;
+            let c1 = ((d.x_px + reach).ceil().max(0.0) as usize).min(w.saturating_sub(1));
+            let r1 = ((d.y_px + reach).ceil().max(0.0) as usize).min(h.saturating_sub(1));
+            for row in r0..=r1 {
+                for col in c0..=c1 {
+                    let k = row * w + col;
+                    let a = scratch[k].min(1.0);
+                    alpha[k] = alpha[k] * (1.0 - a) + d.shade * a;
+                    scratch[k] = 0.0;
+                }
+            }
         }
     }
     for a in &mut alpha {
-        *a = a.min(1.0);
+        *a = a.clamp(0.0, 1.0);
     }
     alpha
 }
@@ -605,6 +639,20 @@ mod tests {
     }
 
     #[test]
+    fn nearer_shaded_disc_covers_farther_with_its_own_level() {
+        let mut near = Disc::new(20.0, 20.0, 6.0);
+        near.z = 1.0;
+        near.shade = 1.0;
+        let mut far = Disc::new(26.0, 20.0, 6.0);
+        far.shade = 0.5;
+        let scene = Scene { width: 50, height: 40, discs: vec![far, near], outline: None };
+        let m = coverage_map(&scene);
+        assert!((m[20 * 50 + 24] - 1.0).abs() < 1e-12); // inside both: the near level
+        assert!((m[20 * 50 + 30] - 0.5).abs() < 1e-12); // far disc alone
+        assert_eq!(m[0], 0.0);
+    }
+
+    #[test]
     fn noise_is_seeded_per_frame() {
         let scene = Scene {
             width: 16,
@@ -633,6 +681,10 @@ pub struct RenderOptions {
     pub wall_m: f64,
     /// Free border around the box's travel (px).
     pub margin_px: f64,
+    /// Depth cue: the farthest beads (z = -height/2) show this fraction less
+    /// contrast than the nearest (z = +height/2), so that a nearer bead's rim
+    /// stays visible where it hides a farther one (0: all alike).
+    pub depth_shading: f64,
     /// Render at most this many seconds of the run (`None`: all of it).
     pub duration_s: Option<f64>,
     /// Worker threads (0: all cores).
@@ -650,6 +702,7 @@ impl Default for RenderOptions {
             frame: FrameOptions::default(),
             wall_m: 0.005,
             margin_px: 12.0,
+            depth_shading: 0.5,
             duration_s: None,
             threads: 0,
             progress: false,
@@ -779,6 +832,7 @@ pub fn render_run(sim_dir: &std::path::Path, out_dir: &std::path::Path, opts: &R
 
     let l = exp.container.length_m;
     let wid = exp.container.width_m;
+    let hgt = exp.container.height_m.max(1e-9);
     let wall = opts.wall_m;
     let radius_px = 0.5 * exp.particles.diameter_m / scale;
     let xmin = bx.iter().cloned().fold(f64::INFINITY, f64::min) - 0.5 * l - wall;
@@ -823,6 +877,8 @@ pub fn render_run(sim_dir: &std::path::Path, out_dir: &std::path::Path, opts: &R
                 z: p[i][2],
                 blur_dx_px: (p1[i][0] - p0[i][0]) / scale,
                 blur_dy_px: (p1[i][1] - p0[i][1]) / scale,
+                // nearest face of the box (z = +H/2) full contrast, farthest 1 - depth_shading
+                shade: 1.0 - opts.depth_shading * ((0.5 * hgt - p[i][2]) / hgt).clamp(0.0, 1.0),
             })
             .collect();
         Scene {

@@ -21,8 +21,13 @@
 //!    skipped; the face is the mean over the remaining rows after a 0.5 px
 //!    trim around their median.
 //!
+//! 3. **Centre.** The centre is the mean of the two *outer* faces, which no
+//!    bead can hide (the walls are taken to be of equal thickness); an inner
+//!    face hidden along its whole length by beads is placed from its outer
+//!    face and the other wall's thickness.
+//!
 //! Positions follow the crate's pixel convention (pixel (c, r) centred at
-//! (c, r)). The box centre is the mean of opposite faces.
+//! (c, r)).
 
 use crate::error::{Error, Result};
 use crate::render::frames::{GrayFrame, Polarity};
@@ -68,7 +73,7 @@ pub struct BoxFound {
 /// are the strongest fall followed by the strongest rise, and no bead can
 /// touch them; the inner faces are the first rise after the outer fall and
 /// the last fall before the outer rise. `None` if there is no such pattern.
-fn inner_faces(sums: &[f64], k: usize) -> Option<(usize, usize)> {
+fn inner_faces(sums: &[f64], k: usize) -> Option<(usize, usize, usize, usize)> {
     let n = sums.len();
     let k = k.max(1);
     if n < 2 * k + 6 {
@@ -106,7 +111,7 @@ fn inner_faces(sums: &[f64], k: usize) -> Option<(usize, usize)> {
     }
     let (_, f, g) = best?;
     let (a, b) = inner(f, g)?;
-    (b > a + 4).then_some((a, b))
+    (b > a + 4).then_some((f, a, b, g))
 }
 
 /// Sub-pixel face along lines. `get(line, i)` reads pixel i of a line; the
@@ -178,8 +183,7 @@ pub fn find_box(frame: &GrayFrame, opts: &BoxOptions) -> Result<Option<BoxFound>
     let s = if opts.polarity == Polarity::Dark { 1.0 } else { -1.0 };
     let px = |c: usize, r: usize| s * frame.get(c, r);
     let col_sums: Vec<f64> = (0..w).map(|c| (0..h).map(|r| px(c, r)).sum()).collect();
-    let rf = inner_faces(&col_sums, opts.edge_window_px);
-    let Some((a, b)) = rf else {
+    let Some((fl, a, b, gr)) = inner_faces(&col_sums, opts.edge_window_px) else {
         return Ok(None);
     };
     let (c0, c1) = (a + 2, b.saturating_sub(2));
@@ -187,7 +191,7 @@ pub fn find_box(frame: &GrayFrame, opts: &BoxOptions) -> Result<Option<BoxFound>
         return Ok(None);
     }
     let row_sums: Vec<f64> = (0..h).map(|r| (c0..=c1).map(|c| px(c, r)).sum()).collect();
-    let Some((t, bt)) = inner_faces(&row_sums, opts.edge_window_px) else {
+    let Some((ft, t, bt, gb)) = inner_faces(&row_sums, opts.edge_window_px) else {
         return Ok(None);
     };
     let hw = opts.edge_window_px;
@@ -195,13 +199,39 @@ pub fn find_box(frame: &GrayFrame, opts: &BoxOptions) -> Result<Option<BoxFound>
     let rows = (t + hw + 2).min(h)..bt.saturating_sub(hw + 1).max(t + hw + 2).min(h);
     let cols = (a + hw + 2).min(w)..b.saturating_sub(hw + 1).max(a + hw + 2).min(w);
     let left = refine_face(rows.clone(), w, a, hw, true, |r, c| g(c, r));
-    let right = refine_face(rows, w, b, hw, false, |r, c| g(c, r));
+    let right = refine_face(rows.clone(), w, b, hw, false, |r, c| g(c, r));
     let top = refine_face(cols.clone(), h, t, hw, true, g);
-    let bottom = refine_face(cols, h, bt, hw, false, g);
-    match (left, right, top, bottom) {
-        (Some(l), Some(r), Some(tp), Some(bm)) => Ok(Some(BoxFound {
-            x_px: 0.5 * (l + r),
-            y_px: 0.5 * (tp + bm),
+    let bottom = refine_face(cols.clone(), h, bt, hw, false, g);
+    // outer faces: no bead can reach them
+    let outer_l = refine_face(rows.clone(), w, fl, hw, false, |r, c| g(c, r));
+    let outer_r = refine_face(rows, w, gr, hw, true, |r, c| g(c, r));
+    let outer_t = refine_face(cols.clone(), h, ft, hw, false, g);
+    let outer_b = refine_face(cols, h, gb, hw, true, g);
+    let pair = |inner: (Option<f64>, Option<f64>), outer: (Option<f64>, Option<f64>)| -> Option<(f64, f64, f64)> {
+        // centre from the outer faces (walls of equal thickness), faces from
+        // the inner ones; a face hidden by beads is the outer face moved by
+        // the other wall's thickness
+        let (ol, or) = outer;
+        let (il, ir) = inner;
+        let centre = match (ol, or, il, ir) {
+            (Some(a), Some(b), _, _) => 0.5 * (a + b),
+            (_, _, Some(a), Some(b)) => 0.5 * (a + b),
+            _ => return None,
+        };
+        let (l, r) = match (il, ir, ol, or) {
+            (Some(l), Some(r), _, _) => (l, r),
+            (Some(l), None, Some(a), Some(b)) => (l, b - (l - a)),
+            (None, Some(r), Some(a), Some(b)) => (a + (b - r), r),
+            _ => return None,
+        };
+        Some((centre, l, r))
+    };
+    let xs = pair((left, right), (outer_l, outer_r));
+    let ys = pair((top, bottom), (outer_t, outer_b));
+    match (xs, ys) {
+        (Some((x, l, r)), Some((y, tp, bm))) => Ok(Some(BoxFound {
+            x_px: x,
+            y_px: y,
             left_px: l,
             right_px: r,
             top_px: tp,
