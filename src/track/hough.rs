@@ -564,19 +564,48 @@ fn dedup(mut v: Vec<Detection>, min_dist: f64) -> Vec<Detection> {
     out
 }
 
-/// Refines every coarse circle; a circle's neighbours mask their pixels.
+/// Refines every coarse circle in two passes. Pass 1: each candidate is
+/// fitted with all other candidates masking their pixels; if that fails, it
+/// is refitted with only the *stronger* candidates (more votes) masking, so
+/// that many weak spurious peaks (texture, ghosts) cannot blot out a real
+/// disc. Candidates whose fit fails are dropped, duplicates merged. Pass 2:
+/// each survivor is refitted from its pass-1 result with all other survivors
+/// masking, so touching discs do not pull each other.
 fn refine_all(frame: &GrayFrame, coarse: &[Detection], opts: &HoughOptions) -> Vec<Detection> {
-    let mut out = Vec::with_capacity(coarse.len());
+    let near = |a: &Detection, b: &Detection| dist2(a, b) < (a.r_px + b.r_px + 6.0).powi(2);
+    let stronger = |a: &Detection, b: &Detection, i: usize, j: usize| a.score > b.score || (a.score == b.score && j < i);
+    let mut pass1 = Vec::with_capacity(coarse.len());
     for (i, d) in coarse.iter().enumerate() {
-        let neigh: Vec<(f64, f64, f64)> = coarse
+        let all: Vec<(f64, f64, f64)> = coarse
             .iter()
             .enumerate()
-            .filter(|&(j, o)| j != i && dist2(o, d) < (o.r_px + d.r_px + 6.0).powi(2))
+            .filter(|&(j, o)| j != i && near(o, d))
             .map(|(_, o)| (o.x_px, o.y_px, o.r_px))
             .collect();
-        if let Some(f) = refine_disc(frame, d, &neigh, opts) {
-            out.push(f);
+        let fit = refine_disc(frame, d, &all, opts).or_else(|| {
+            let strong: Vec<(f64, f64, f64)> = coarse
+                .iter()
+                .enumerate()
+                .filter(|&(j, o)| j != i && stronger(o, d, i, j) && near(o, d))
+                .map(|(_, o)| (o.x_px, o.y_px, o.r_px))
+                .collect();
+            (strong.len() < all.len()).then(|| refine_disc(frame, d, &strong, opts)).flatten()
+        });
+        if let Some(f) = fit {
+            pass1.push(f);
         }
+    }
+    let pass1 = dedup(pass1, opts.min_distance_px.unwrap_or(0.75 * opts.radius_min_px));
+    let mut out = Vec::with_capacity(pass1.len());
+    for (i, d) in pass1.iter().enumerate() {
+        let neigh: Vec<(f64, f64, f64)> = pass1
+            .iter()
+            .enumerate()
+            .filter(|&(j, o)| j != i && near(o, d))
+            .map(|(_, o)| (o.x_px, o.y_px, o.r_px))
+            .collect();
+        // a refit that fails keeps the pass-1 result
+        out.push(refine_disc(frame, d, &neigh, opts).unwrap_or(*d));
     }
     out
 }
