@@ -24,11 +24,18 @@ fn random_scene(rng: &mut ChaCha8Rng, w: usize, h: usize, r: f64, n: usize, gap:
         tries += 1;
         let x = rng.random_range(r + 2.0..w as f64 - r - 3.0);
         let y = rng.random_range(r + 2.0..h as f64 - r - 3.0);
-        if v.iter().all(|d| (d.x_px - x).hypot(d.y_px - y) >= 2.0 * r + gap) {
+        if v.iter()
+            .all(|d| (d.x_px - x).hypot(d.y_px - y) >= 2.0 * r + gap)
+        {
             v.push(Disc::new(x, y, r));
         }
     }
-    Scene { width: w, height: h, discs: v, outline: None }
+    Scene {
+        width: w,
+        height: h,
+        discs: v,
+        outline: None,
+    }
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -38,14 +45,38 @@ fn median(mut v: Vec<f64>) -> f64 {
 
 fn time_median(reps: usize, mut f: impl FnMut()) -> f64 {
     f(); // warm up
-    median((0..reps).map(|_| { let t = Instant::now(); f(); t.elapsed().as_secs_f64() }).collect())
+    median(
+        (0..reps)
+            .map(|_| {
+                let t = Instant::now();
+                f();
+                t.elapsed().as_secs_f64()
+            })
+            .collect(),
+    )
 }
 
 fn score_frames(frames: &[(GrayFrame, Scene)], ho: &HoughOptions) -> Score {
     let mut s = Score::default();
     for (f, sc) in frames {
-        let found: Vec<Circle> = detect_circles(f, ho).unwrap().iter().map(|d| Circle { x_px: d.x_px, y_px: d.y_px, r_px: d.r_px }).collect();
-        let truth: Vec<Circle> = sc.discs.iter().map(|d| Circle { x_px: d.x_px, y_px: d.y_px, r_px: d.r_px }).collect();
+        let found: Vec<Circle> = detect_circles(f, ho)
+            .unwrap()
+            .iter()
+            .map(|d| Circle {
+                x_px: d.x_px,
+                y_px: d.y_px,
+                r_px: d.r_px,
+            })
+            .collect();
+        let truth: Vec<Circle> = sc
+            .discs
+            .iter()
+            .map(|d| Circle {
+                x_px: d.x_px,
+                y_px: d.y_px,
+                r_px: d.r_px,
+            })
+            .collect();
         s.add(&score_circles(&found, &truth, 0.5));
     }
     s
@@ -55,29 +86,84 @@ fn main() {
     let quick = std::env::var("GDAMP_BENCH_QUICK").is_ok();
     let reps = if quick { 5 } else { 15 };
     let mut rng = ChaCha8Rng::seed_from_u64(1);
-    let fo = FrameOptions { noise_sigma: 4.0, ..Default::default() };
+    let fo = FrameOptions {
+        noise_sigma: 4.0,
+        ..Default::default()
+    };
     let n_frames = if quick { 8 } else { 24 };
     println!("threads available: {}", rayon::current_num_threads());
     for (label, n_discs) in [("150 discs r=15", 150usize), ("600 discs r=15", 600)] {
         let frames: Vec<GrayFrame> = (0..n_frames)
-            .map(|k| render_frame(&random_scene(&mut rng, 1024, 1024, 15.0, n_discs, 1.0), &fo, k as u64).unwrap())
+            .map(|k| {
+                render_frame(
+                    &random_scene(&mut rng, 1024, 1024, 15.0, n_discs, 1.0),
+                    &fo,
+                    k as u64,
+                )
+                .unwrap()
+            })
             .collect();
         let mpx = 1024.0 * 1024.0 / 1e6;
-        let full = HoughOptions { polarity: Some(gdamp::render::frames::Polarity::Dark), ..HoughOptions::fixed(15.0) };
-        let coarse = HoughOptions { refine: false, ..full.clone() };
+        let full = HoughOptions {
+            polarity: Some(gdamp::render::frames::Polarity::Dark),
+            ..HoughOptions::fixed(15.0)
+        };
+        let coarse = HoughOptions {
+            refine: false,
+            ..full.clone()
+        };
         let both = HoughOptions::fixed(15.0);
-        let t_full = time_median(reps, || { detect_circles(&frames[0], &full).unwrap(); });
-        let t_coarse = time_median(reps, || { detect_circles(&frames[0], &coarse).unwrap(); });
-        let t_both = time_median(reps, || { detect_circles(&frames[0], &both).unwrap(); });
+        let t_full = time_median(reps, || {
+            detect_circles(&frames[0], &full).unwrap();
+        });
+        let t_coarse = time_median(reps, || {
+            detect_circles(&frames[0], &coarse).unwrap();
+        });
+        let t_both = time_median(reps, || {
+            detect_circles(&frames[0], &both).unwrap();
+        });
         println!("1024x1024, {label}, one thread, in memory (median of {reps}):");
-        println!("  detect (dark polarity, refined): {:8.2} ms  {:7.1} MPx/s", t_full * 1e3, mpx / t_full);
-        println!("    coarse Hough only:             {:8.2} ms  {:7.1} MPx/s", t_coarse * 1e3, mpx / t_coarse);
-        println!("    refinement share:              {:8.2} ms", (t_full - t_coarse) * 1e3);
-        println!("  detect (both polarities):        {:8.2} ms  {:7.1} MPx/s", t_both * 1e3, mpx / t_both);
-        let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
-        let t1 = time_median(3, || one.install(|| frames.par_iter().for_each(|f| { detect_circles(f, &full).unwrap(); })));
-        let tn = time_median(3, || frames.par_iter().for_each(|f| { detect_circles(f, &full).unwrap(); }));
-        println!("  {n_frames} frames, 1 thread:  {:7.1} MPx/s;  all threads: {:7.1} MPx/s  (x{:.2})", n_frames as f64 * mpx / t1, n_frames as f64 * mpx / tn, t1 / tn);
+        println!(
+            "  detect (dark polarity, refined): {:8.2} ms  {:7.1} MPx/s",
+            t_full * 1e3,
+            mpx / t_full
+        );
+        println!(
+            "    coarse Hough only:             {:8.2} ms  {:7.1} MPx/s",
+            t_coarse * 1e3,
+            mpx / t_coarse
+        );
+        println!(
+            "    refinement share:              {:8.2} ms",
+            (t_full - t_coarse) * 1e3
+        );
+        println!(
+            "  detect (both polarities):        {:8.2} ms  {:7.1} MPx/s",
+            t_both * 1e3,
+            mpx / t_both
+        );
+        let one = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap();
+        let t1 = time_median(3, || {
+            one.install(|| {
+                frames.par_iter().for_each(|f| {
+                    detect_circles(f, &full).unwrap();
+                })
+            })
+        });
+        let tn = time_median(3, || {
+            frames.par_iter().for_each(|f| {
+                detect_circles(f, &full).unwrap();
+            })
+        });
+        println!(
+            "  {n_frames} frames, 1 thread:  {:7.1} MPx/s;  all threads: {:7.1} MPx/s  (x{:.2})",
+            n_frames as f64 * mpx / t1,
+            n_frames as f64 * mpx / tn,
+            t1 / tn
+        );
     }
 
     // end to end from PNG through the pipeline
@@ -85,12 +171,20 @@ fn main() {
     let fdir = dir.path().join("frames");
     std::fs::create_dir(&fdir).unwrap();
     for k in 0..n_frames {
-        let f = render_frame(&random_scene(&mut rng, 1024, 1024, 15.0, 150, 1.0), &fo, k as u64).unwrap();
+        let f = render_frame(
+            &random_scene(&mut rng, 1024, 1024, 15.0, 150, 1.0),
+            &fo,
+            k as u64,
+        )
+        .unwrap();
         gdamp::track::frames_io::write_png(&fdir.join(format!("{k:06}.png")), &f).unwrap();
     }
     for threads in [1usize, 0] {
         let opts = gdamp::track::TrackOptions {
-            hough: HoughOptions { polarity: Some(gdamp::render::frames::Polarity::Dark), ..HoughOptions::fixed(15.0) },
+            hough: HoughOptions {
+                polarity: Some(gdamp::render::frames::Polarity::Dark),
+                ..HoughOptions::fixed(15.0)
+            },
             box_finder: None,
             link: Default::default(),
             fps: 500.0,
@@ -112,18 +206,49 @@ fn main() {
     }
 
     // accuracy per frame class (same classes as tests/track_detect.rs, more frames)
-    let classes: Vec<(&str, Vec<(GrayFrame, Scene)>, HoughOptions)> = vec![
-        ("clean r=15 contrast 140 noise 4", (0..10).map(|k| { let s = random_scene(&mut rng, 512, 512, 15.0, 80, 0.0); (render_frame(&s, &fo, k).unwrap(), s) }).collect(), HoughOptions::fixed(15.0)),
-        ("8 px motion blur", (0..10).map(|k| {
-            let mut s = random_scene(&mut rng, 512, 512, 15.0, 60, 9.0);
-            for d in &mut s.discs { let a: f64 = rng.random_range(0.0..std::f64::consts::TAU); d.blur_dx_px = 8.0 * a.cos(); d.blur_dy_px = 8.0 * a.sin(); }
-            (render_frame(&s, &fo, k).unwrap(), s)
-        }).collect(), HoughOptions::fixed(15.0)),
-        ("hard r=8 contrast 37 noise 6 touching", (0..10).map(|k| {
-            let s = random_scene(&mut rng, 512, 512, 8.0, 2000, 0.0);
-            let f = FrameOptions { background: 120.0, contrast: 37.0, noise_sigma: 6.0, ..Default::default() };
-            (render_frame(&s, &f, k).unwrap(), s)
-        }).collect(), HoughOptions::fixed(8.0)),
+    type Class<'a> = (&'a str, Vec<(GrayFrame, Scene)>, HoughOptions);
+    let classes: Vec<Class> = vec![
+        (
+            "clean r=15 contrast 140 noise 4",
+            (0..10)
+                .map(|k| {
+                    let s = random_scene(&mut rng, 512, 512, 15.0, 80, 0.0);
+                    (render_frame(&s, &fo, k).unwrap(), s)
+                })
+                .collect(),
+            HoughOptions::fixed(15.0),
+        ),
+        (
+            "8 px motion blur",
+            (0..10)
+                .map(|k| {
+                    let mut s = random_scene(&mut rng, 512, 512, 15.0, 60, 9.0);
+                    for d in &mut s.discs {
+                        let a: f64 = rng.random_range(0.0..std::f64::consts::TAU);
+                        d.blur_dx_px = 8.0 * a.cos();
+                        d.blur_dy_px = 8.0 * a.sin();
+                    }
+                    (render_frame(&s, &fo, k).unwrap(), s)
+                })
+                .collect(),
+            HoughOptions::fixed(15.0),
+        ),
+        (
+            "hard r=8 contrast 37 noise 6 touching",
+            (0..10)
+                .map(|k| {
+                    let s = random_scene(&mut rng, 512, 512, 8.0, 2000, 0.0);
+                    let f = FrameOptions {
+                        background: 120.0,
+                        contrast: 37.0,
+                        noise_sigma: 6.0,
+                        ..Default::default()
+                    };
+                    (render_frame(&s, &f, k).unwrap(), s)
+                })
+                .collect(),
+            HoughOptions::fixed(8.0),
+        ),
     ];
     for (name, frames, ho) in &classes {
         let s = score_frames(frames, ho);

@@ -15,7 +15,10 @@ fn write_sim(dir: &Path, dur_s: f64) {
     let exp = gdamp::config::preset("bannerman2011").unwrap();
     let run = serde_json::json!({ "gdamp_version": "test", "experiment": exp, "seed": 1 });
     std::fs::write(dir.join("run.json"), serde_json::to_string(&run).unwrap()).unwrap();
-    let (mut traj, mut parts) = (String::from("t_s,box_x_m,box_v_m_s,granulate_x_m,granulate_v_m_s\n"), String::from("t_s,id,x_m,y_m,z_m\n"));
+    let (mut traj, mut parts) = (
+        String::from("t_s,box_x_m,box_v_m_s,granulate_x_m,granulate_v_m_s\n"),
+        String::from("t_s,id,x_m,y_m,z_m\n"),
+    );
     let n = (dur_s * 2000.0).round() as usize;
     let w = 2.0 * std::f64::consts::PI * 1.06;
     for k in 0..=n {
@@ -47,25 +50,55 @@ fn gdamp(args: &[&str]) -> std::process::Output {
 
 fn read_csv(path: &Path) -> Vec<Vec<f64>> {
     let text = std::fs::read_to_string(path).unwrap();
-    text.lines().skip(1).map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect()
+    text.lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect()
 }
 
 #[test]
 fn render_then_track_recovers_box_and_beads() {
     let tmp = tempfile::tempdir().unwrap();
-    let (sim, frames, out, out1) = (tmp.path().join("sim"), tmp.path().join("frames"), tmp.path().join("out"), tmp.path().join("out1"));
+    let (sim, frames, out, out1) = (
+        tmp.path().join("sim"),
+        tmp.path().join("frames"),
+        tmp.path().join("out"),
+        tmp.path().join("out1"),
+    );
     std::fs::create_dir(&sim).unwrap();
     write_sim(&sim, 0.1);
-    let r = gdamp(&["render", sim.to_str().unwrap(), "--out", frames.to_str().unwrap(), "--json"]);
+    let r = gdamp(&[
+        "render",
+        sim.to_str().unwrap(),
+        "--out",
+        frames.to_str().unwrap(),
+        "--json",
+    ]);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     let summary: serde_json::Value = serde_json::from_slice(&r.stdout).unwrap();
     assert_eq!(summary["frames"], 51);
     assert!(frames.join("camera.toml").exists() && frames.join("000050.png").exists());
 
-    let r = gdamp(&["track", frames.to_str().unwrap(), "--out", out.to_str().unwrap(), "--json"]);
+    let r = gdamp(&[
+        "track",
+        frames.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ]);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     let s: serde_json::Value = serde_json::from_slice(&r.stdout).unwrap();
-    for key in ["frames", "frames_failed", "detections", "tracks", "decode_s", "detect_s", "link_s", "write_s", "detect_mpx_per_s"] {
+    for key in [
+        "frames",
+        "frames_failed",
+        "detections",
+        "tracks",
+        "decode_s",
+        "detect_s",
+        "link_s",
+        "write_s",
+        "detect_mpx_per_s",
+    ] {
         assert!(s.get(key).is_some(), "missing {key}");
     }
     assert_eq!(s["frames"], 51);
@@ -77,7 +110,13 @@ fn render_then_track_recovers_box_and_beads() {
     let bt = read_csv(&frames.join("box_truth.csv"));
     let bf = read_csv(&out.join("box.csv"));
     assert_eq!(bf.len(), bt.len());
-    let rms = (bf.iter().zip(&bt).map(|(f, t)| (f[1] - t[1]).powi(2)).sum::<f64>() / bf.len() as f64).sqrt();
+    let rms = (bf
+        .iter()
+        .zip(&bt)
+        .map(|(f, t)| (f[1] - t[1]).powi(2))
+        .sum::<f64>()
+        / bf.len() as f64)
+        .sqrt();
     eprintln!("box x RMS vs truth: {rms:.4} px");
     assert!(rms <= 0.05, "{rms}");
     // trajectory.csv against the simulator's box_x_m at the frame times
@@ -102,7 +141,11 @@ fn render_then_track_recovers_box_and_beads() {
         let t = truth
             .iter()
             .filter(|t| t[0] == p[0])
-            .min_by(|a, b| (a[2] - p[2]).hypot(a[3] - p[3]).total_cmp(&(b[2] - p[2]).hypot(b[3] - p[3])))
+            .min_by(|a, b| {
+                (a[2] - p[2])
+                    .hypot(a[3] - p[3])
+                    .total_cmp(&(b[2] - p[2]).hypot(b[3] - p[3]))
+            })
             .unwrap();
         se += (t[2] - p[2]).powi(2) + (t[3] - p[3]).powi(2);
         let id = *owner.entry(p[1] as usize).or_insert(t[1] as usize);
@@ -113,10 +156,22 @@ fn render_then_track_recovers_box_and_beads() {
     assert!(bead_rms < 0.1);
 
     // one thread gives byte-identical files
-    let r = gdamp(&["track", frames.to_str().unwrap(), "--out", out1.to_str().unwrap(), "--threads", "1", "--json"]);
+    let r = gdamp(&[
+        "track",
+        frames.to_str().unwrap(),
+        "--out",
+        out1.to_str().unwrap(),
+        "--threads",
+        "1",
+        "--json",
+    ]);
     assert!(r.status.success());
     for f in ["detections.csv", "tracks.csv", "box.csv", "trajectory.csv"] {
-        assert_eq!(std::fs::read(out.join(f)).unwrap(), std::fs::read(out1.join(f)).unwrap(), "{f} differs");
+        assert_eq!(
+            std::fs::read(out.join(f)).unwrap(),
+            std::fs::read(out1.join(f)).unwrap(),
+            "{f} differs"
+        );
     }
 }
 
@@ -124,7 +179,15 @@ fn write_test_frames(dir: &Path, n: usize, size: (usize, usize)) {
     use gdamp::render::frames::{render_frame, Disc, FrameOptions, Scene};
     std::fs::create_dir_all(dir).unwrap();
     for k in 0..n {
-        let s = Scene { width: size.0, height: size.1, discs: vec![Disc::new(30.0 + k as f64, 30.5, 10.0), Disc::new(70.0, 40.0 - k as f64, 10.0)], outline: None };
+        let s = Scene {
+            width: size.0,
+            height: size.1,
+            discs: vec![
+                Disc::new(30.0 + k as f64, 30.5, 10.0),
+                Disc::new(70.0, 40.0 - k as f64, 10.0),
+            ],
+            outline: None,
+        };
         let f = render_frame(&s, &FrameOptions::default(), k as u64).unwrap();
         gdamp::track::frames_io::write_png(&dir.join(format!("f{k}.png")), &f).unwrap();
     }
@@ -133,17 +196,38 @@ fn write_test_frames(dir: &Path, n: usize, size: (usize, usize)) {
 #[test]
 fn empty_folder_is_an_error_naming_it() {
     let tmp = tempfile::tempdir().unwrap();
-    let r = gdamp(&["track", tmp.path().to_str().unwrap(), "--out", tmp.path().join("o").to_str().unwrap(), "--fps", "100", "--scale-m-per-px", "0.001", "--radius-px", "10"]);
+    let r = gdamp(&[
+        "track",
+        tmp.path().to_str().unwrap(),
+        "--out",
+        tmp.path().join("o").to_str().unwrap(),
+        "--fps",
+        "100",
+        "--scale-m-per-px",
+        "0.001",
+        "--radius-px",
+        "10",
+    ]);
     assert_eq!(r.status.code(), Some(2));
     let err = String::from_utf8_lossy(&r.stderr);
-    assert!(err.contains("no frames") && err.contains(tmp.path().to_str().unwrap()), "{err}");
+    assert!(
+        err.contains("no frames") && err.contains(tmp.path().to_str().unwrap()),
+        "{err}"
+    );
 }
 
 #[test]
 fn missing_calibration_names_the_flag() {
     let tmp = tempfile::tempdir().unwrap();
     write_test_frames(tmp.path(), 2, (100, 60));
-    let r = gdamp(&["track", tmp.path().to_str().unwrap(), "--out", tmp.path().join("o").to_str().unwrap(), "--radius-px", "10"]);
+    let r = gdamp(&[
+        "track",
+        tmp.path().to_str().unwrap(),
+        "--out",
+        tmp.path().join("o").to_str().unwrap(),
+        "--radius-px",
+        "10",
+    ]);
     assert_eq!(r.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&r.stderr).contains("--fps"));
 }
@@ -160,11 +244,35 @@ fn truncated_and_mixed_size_frames_are_skipped_by_name() {
     std::fs::copy(tmp.path().join("big/f3.png"), d.join("f3.png")).unwrap();
     std::fs::write(d.join("f9.jpg"), b"not a jpeg").unwrap();
     let out = tmp.path().join("o");
-    let r = gdamp(&["track", d.to_str().unwrap(), "--out", out.to_str().unwrap(), "--fps", "100", "--scale-m-per-px", "0.001", "--radius-px", "10", "--no-box", "--json"]);
-    assert_eq!(r.status.code(), Some(1), "{}", String::from_utf8_lossy(&r.stderr));
+    let r = gdamp(&[
+        "track",
+        d.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--fps",
+        "100",
+        "--scale-m-per-px",
+        "0.001",
+        "--radius-px",
+        "10",
+        "--no-box",
+        "--json",
+    ]);
+    assert_eq!(
+        r.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&r.stderr)
+    );
     let err = String::from_utf8_lossy(&r.stderr);
-    assert!(err.contains("f2.png") && err.contains("f3.png") && err.contains("f9.jpg"), "{err}");
-    assert!(err.contains("120x60") && err.contains("expected 100x60"), "{err}");
+    assert!(
+        err.contains("f2.png") && err.contains("f3.png") && err.contains("f9.jpg"),
+        "{err}"
+    );
+    assert!(
+        err.contains("120x60") && err.contains("expected 100x60"),
+        "{err}"
+    );
     let s: serde_json::Value = serde_json::from_slice(&r.stdout).unwrap();
     assert_eq!(s["frames"], 6);
     assert_eq!(s["frames_failed"], 3);
@@ -176,7 +284,18 @@ fn truncated_and_mixed_size_frames_are_skipped_by_name() {
 fn radius_larger_than_frame_is_a_clear_error() {
     let tmp = tempfile::tempdir().unwrap();
     write_test_frames(tmp.path(), 2, (100, 60));
-    let r = gdamp(&["track", tmp.path().to_str().unwrap(), "--out", tmp.path().join("o").to_str().unwrap(), "--fps", "100", "--scale-m-per-px", "0.001", "--radius-px", "80"]);
+    let r = gdamp(&[
+        "track",
+        tmp.path().to_str().unwrap(),
+        "--out",
+        tmp.path().join("o").to_str().unwrap(),
+        "--fps",
+        "100",
+        "--scale-m-per-px",
+        "0.001",
+        "--radius-px",
+        "80",
+    ]);
     assert_eq!(r.status.code(), Some(2));
     let err = String::from_utf8_lossy(&r.stderr);
     assert!(err.contains("radius") && err.contains("100x60"), "{err}");
@@ -189,15 +308,40 @@ fn folder_with_no_circles_succeeds_with_a_warning() {
     let d = tmp.path().join("frames");
     std::fs::create_dir(&d).unwrap();
     for k in 0..3 {
-        let f = render_frame(&Scene { width: 90, height: 70, discs: vec![], outline: None }, &FrameOptions::default(), k).unwrap();
+        let f = render_frame(
+            &Scene {
+                width: 90,
+                height: 70,
+                discs: vec![],
+                outline: None,
+            },
+            &FrameOptions::default(),
+            k,
+        )
+        .unwrap();
         gdamp::track::frames_io::write_png(&d.join(format!("{k}.png")), &f).unwrap();
     }
-    let r = gdamp(&["track", d.to_str().unwrap(), "--out", tmp.path().join("o").to_str().unwrap(), "--fps", "100", "--scale-m-per-px", "0.001", "--radius-px", "10", "--json"]);
+    let r = gdamp(&[
+        "track",
+        d.to_str().unwrap(),
+        "--out",
+        tmp.path().join("o").to_str().unwrap(),
+        "--fps",
+        "100",
+        "--scale-m-per-px",
+        "0.001",
+        "--radius-px",
+        "10",
+        "--json",
+    ]);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     let s: serde_json::Value = serde_json::from_slice(&r.stdout).unwrap();
     assert_eq!(s["detections"], 0);
     assert!(String::from_utf8_lossy(&r.stderr).contains("no circles found"));
-    assert_eq!(std::fs::read_to_string(tmp.path().join("o/detections.csv")).unwrap(), "frame,x_px,y_px,r_px,score\n");
+    assert_eq!(
+        std::fs::read_to_string(tmp.path().join("o/detections.csv")).unwrap(),
+        "frame,x_px,y_px,r_px,score\n"
+    );
 }
 
 #[test]
@@ -205,9 +349,16 @@ fn render_without_particles_names_the_file() {
     let tmp = tempfile::tempdir().unwrap();
     write_sim(tmp.path(), 0.01);
     std::fs::remove_file(tmp.path().join("particles.csv")).unwrap();
-    let r = gdamp(&["render", tmp.path().to_str().unwrap(), "--out", tmp.path().join("f").to_str().unwrap()]);
+    let r = gdamp(&[
+        "render",
+        tmp.path().to_str().unwrap(),
+        "--out",
+        tmp.path().join("f").to_str().unwrap(),
+    ]);
     assert_eq!(r.status.code(), Some(2));
     let err = String::from_utf8_lossy(&r.stderr);
-    assert!(err.contains("particles.csv") && err.contains("--particles"), "{err}");
+    assert!(
+        err.contains("particles.csv") && err.contains("--particles"),
+        "{err}"
+    );
 }
-

@@ -9,20 +9,40 @@ const BIN: &str = env!("CARGO_BIN_EXE_gdamp");
 
 fn gdamp(args: &[&str]) {
     let out = Command::new(BIN).args(args).output().expect("run gdamp");
-    assert!(out.status.success(), "gdamp {args:?}: {}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "gdamp {args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 }
 
 fn read_csv(path: &Path) -> Vec<Vec<f64>> {
     let text = std::fs::read_to_string(path).unwrap();
-    text.lines().skip(1).map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect()
+    text.lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect()
 }
 
 #[test]
 fn simulate_render_track_recovers_box_trajectory() {
     let tmp = tempfile::tempdir().unwrap();
-    let (sim, frames, out) = (tmp.path().join("sim"), tmp.path().join("frames"), tmp.path().join("out"));
+    let (sim, frames, out) = (
+        tmp.path().join("sim"),
+        tmp.path().join("frames"),
+        tmp.path().join("out"),
+    );
     let p = |d: &Path| d.to_str().unwrap().to_string();
-    gdamp(&["simulate", "--preset", "bannerman2011", "--particles", "--duration-s", "1.0", "--out", &p(&sim)]);
+    gdamp(&[
+        "simulate",
+        "--preset",
+        "bannerman2011",
+        "--particles",
+        "--duration-s",
+        "1.0",
+        "--out",
+        &p(&sim),
+    ]);
     gdamp(&["render", &p(&sim), "--out", &p(&frames), "--json"]);
     gdamp(&["track", &p(&frames), "--out", &p(&out), "--json"]);
 
@@ -32,8 +52,21 @@ fn simulate_render_track_recovers_box_trajectory() {
     let sim_traj = read_csv(&sim.join("trajectory.csv"));
     let ts: Vec<f64> = sim_traj.iter().map(|r| r[0]).collect();
     let tracked = read_csv(&out.join("trajectory.csv"));
-    let n_frames = std::fs::read_dir(&frames).unwrap().filter(|e| e.as_ref().unwrap().path().extension().is_some_and(|x| x == "png")).count();
-    assert!(tracked.len() * 100 >= n_frames * 95, "box and beads in only {} of {n_frames} frames", tracked.len());
+    let n_frames = std::fs::read_dir(&frames)
+        .unwrap()
+        .filter(|e| {
+            e.as_ref()
+                .unwrap()
+                .path()
+                .extension()
+                .is_some_and(|x| x == "png")
+        })
+        .count();
+    assert!(
+        tracked.len() * 100 >= n_frames * 95,
+        "box and beads in only {} of {n_frames} frames",
+        tracked.len()
+    );
     let mut se = 0.0;
     for row in &tracked {
         // the simulator's box position at the frame time, linearly interpolated
@@ -43,6 +76,10 @@ fn simulate_render_track_recovers_box_trajectory() {
         se += ((row[1] - x) / scale).powi(2);
     }
     let rms_px = (se / tracked.len() as f64).sqrt();
-    eprintln!("simulator round trip: {} frames, box_x RMS {rms_px:.4} px-equivalent ({:.2e} m)", tracked.len(), rms_px * scale);
+    eprintln!(
+        "simulator round trip: {} frames, box_x RMS {rms_px:.4} px-equivalent ({:.2e} m)",
+        tracked.len(),
+        rms_px * scale
+    );
     assert!(rms_px <= 0.1, "box RMS {rms_px} px");
 }

@@ -49,7 +49,12 @@ pub struct Cmd {
     #[arg(long, value_name = "LEVELS", default_value_t = 140.0)]
     pub contrast: f64,
     /// Uneven illumination: relative brightness change from left to right edge.
-    #[arg(long, value_name = "FRACTION", default_value_t = 0.0, allow_hyphen_values = true)]
+    #[arg(
+        long,
+        value_name = "FRACTION",
+        default_value_t = 0.0,
+        allow_hyphen_values = true
+    )]
     pub illumination: f64,
     /// Relative brightness loss in the corners (radial fall-off).
     #[arg(long, value_name = "FRACTION", default_value_t = 0.0)]

@@ -77,9 +77,17 @@ pub struct Cmd {
 }
 
 fn parse_range(s: &str) -> Result<(f64, f64), String> {
-    let (a, b) = s.split_once(':').ok_or_else(|| format!("expected A:B in px, got `{s}`"))?;
-    let a: f64 = a.trim().parse().map_err(|_| format!("`{a}` is not a number"))?;
-    let b: f64 = b.trim().parse().map_err(|_| format!("`{b}` is not a number"))?;
+    let (a, b) = s
+        .split_once(':')
+        .ok_or_else(|| format!("expected A:B in px, got `{s}`"))?;
+    let a: f64 = a
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{a}` is not a number"))?;
+    let b: f64 = b
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{b}` is not a number"))?;
     if !(a > 0.0 && b >= a) {
         return Err(format!("expected 0 < A <= B, got {a}:{b}"));
     }
@@ -87,19 +95,37 @@ fn parse_range(s: &str) -> Result<(f64, f64), String> {
 }
 
 fn parse_pair(s: &str) -> Result<(f64, f64), String> {
-    let (a, b) = s.split_once(',').ok_or_else(|| format!("expected X,Y in px, got `{s}`"))?;
-    let a: f64 = a.trim().parse().map_err(|_| format!("`{a}` is not a number"))?;
-    let b: f64 = b.trim().parse().map_err(|_| format!("`{b}` is not a number"))?;
+    let (a, b) = s
+        .split_once(',')
+        .ok_or_else(|| format!("expected X,Y in px, got `{s}`"))?;
+    let a: f64 = a
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{a}` is not a number"))?;
+    let b: f64 = b
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{b}` is not a number"))?;
     Ok((a, b))
 }
 
 pub fn run(a: Cmd) -> anyhow::Result<()> {
     let cam_path = a.frames.join("camera.toml");
-    let cam = if cam_path.exists() { Some(Camera::read(&cam_path)?) } else { None };
-    let need = |flag: &str| {
-        anyhow::anyhow!("{flag} is needed: {} has no camera.toml", a.frames.display())
+    let cam = if cam_path.exists() {
+        Some(Camera::read(&cam_path)?)
+    } else {
+        None
     };
-    let fps = a.fps.or(cam.as_ref().map(|c| c.fps)).ok_or_else(|| need("--fps"))?;
+    let need = |flag: &str| {
+        anyhow::anyhow!(
+            "{flag} is needed: {} has no camera.toml",
+            a.frames.display()
+        )
+    };
+    let fps = a
+        .fps
+        .or(cam.as_ref().map(|c| c.fps))
+        .ok_or_else(|| need("--fps"))?;
     let scale = a
         .scale_m_per_px
         .or(cam.as_ref().map(|c| c.scale_m_per_px))
@@ -108,7 +134,10 @@ pub fn run(a: Cmd) -> anyhow::Result<()> {
         (Some(r), _) => (r, r),
         (None, Some(rr)) => rr,
         (None, None) => {
-            let r = cam.as_ref().map(|c| c.bead_radius_px).ok_or_else(|| need("--radius-px R or --radius-range-px A:B"))?;
+            let r = cam
+                .as_ref()
+                .map(|c| c.bead_radius_px)
+                .ok_or_else(|| need("--radius-px R or --radius-range-px A:B"))?;
             (r, r)
         }
     };
@@ -126,10 +155,17 @@ pub fn run(a: Cmd) -> anyhow::Result<()> {
     hough.polarity = polarity;
     hough.edge_threshold = a.edge_threshold;
     hough.min_votes_fraction = a.min_votes;
-    let box_polarity = a.box_polarity.map(Polarity::from).or(polarity).unwrap_or(Polarity::Dark);
+    let box_polarity = a
+        .box_polarity
+        .map(Polarity::from)
+        .or(polarity)
+        .unwrap_or(Polarity::Dark);
     let opts = TrackOptions {
         hough,
-        box_finder: (!a.no_box).then_some(BoxOptions { polarity: box_polarity, ..Default::default() }),
+        box_finder: (!a.no_box).then_some(BoxOptions {
+            polarity: box_polarity,
+            ..Default::default()
+        }),
         link: LinkOptions {
             max_step_px: a.max_step_px.unwrap_or(rmax),
             max_gap_frames: a.max_gap_frames,
@@ -142,12 +178,16 @@ pub fn run(a: Cmd) -> anyhow::Result<()> {
         chunk_frames: 64,
         progress: !a.json,
     };
-    let s = track_frames(&a.frames, &a.out, &opts).with_context(|| format!("tracking {}", a.frames.display()))?;
+    let s = track_frames(&a.frames, &a.out, &opts)
+        .with_context(|| format!("tracking {}", a.frames.display()))?;
     for f in &s.failures {
         eprintln!("gdamp: warning: skipped frame {f}");
     }
     if s.detections == 0 {
-        eprintln!("gdamp: warning: no circles found in {} frames (radius {rmin}:{rmax} px)", s.frames - s.frames_failed);
+        eprintln!(
+            "gdamp: warning: no circles found in {} frames (radius {rmin}:{rmax} px)",
+            s.frames - s.frames_failed
+        );
     }
     if a.json {
         super::print_json(&serde_json::json!({
@@ -177,7 +217,14 @@ pub fn run(a: Cmd) -> anyhow::Result<()> {
         );
     }
     if s.frames_failed > 0 {
-        return Err(crate::ExitStatus(1, format!("{} of {} frames could not be read", s.frames_failed, s.frames)).into());
+        return Err(crate::ExitStatus(
+            1,
+            format!(
+                "{} of {} frames could not be read",
+                s.frames_failed, s.frames
+            ),
+        )
+        .into());
     }
     Ok(())
 }

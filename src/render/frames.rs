@@ -99,14 +99,24 @@ impl GrayFrame {
             )));
         }
         let pixels = match bits {
-            8 => Pixels::U8(levels.iter().map(|&v| v.round().clamp(0.0, 255.0) as u8).collect()),
+            8 => Pixels::U8(
+                levels
+                    .iter()
+                    .map(|&v| v.round().clamp(0.0, 255.0) as u8)
+                    .collect(),
+            ),
             16 => Pixels::U16(
                 levels
                     .iter()
                     .map(|&v| v.round().clamp(0.0, 65535.0) as u16)
                     .collect(),
             ),
-            _ => return Err(Error::param("bits", format!("expected 8 or 16, got {bits}"))),
+            _ => {
+                return Err(Error::param(
+                    "bits",
+                    format!("expected 8 or 16, got {bits}"),
+                ))
+            }
         };
         Ok(GrayFrame {
             width,
@@ -182,7 +192,12 @@ impl BoxOutline {
 
     /// The four wall rectangles `[x0, x1, y0, y1]`, shifted by `dx` px.
     fn rects(&self, dx: f64) -> [[f64; 4]; 4] {
-        let (l, r, t, b) = (self.left_px + dx, self.right_px + dx, self.top_px, self.bottom_px);
+        let (l, r, t, b) = (
+            self.left_px + dx,
+            self.right_px + dx,
+            self.top_px,
+            self.bottom_px,
+        );
         let (e, s) = (self.end_wall_px, self.side_wall_px);
         [
             [l - e, l, t - s, b + s],
@@ -264,7 +279,10 @@ impl FrameOptions {
         ];
         for (k, v) in finite {
             if !v.is_finite() {
-                return Err(Error::param(k, format!("expected a finite number, got {v}")));
+                return Err(Error::param(
+                    k,
+                    format!("expected a finite number, got {v}"),
+                ));
             }
         }
         if self.contrast <= 0.0 {
@@ -274,7 +292,10 @@ impl FrameOptions {
             return Err(Error::param("noise_sigma", "expected >= 0"));
         }
         if self.bits != 8 && self.bits != 16 {
-            return Err(Error::param("bits", format!("expected 8 or 16, got {}", self.bits)));
+            return Err(Error::param(
+                "bits",
+                format!("expected 8 or 16, got {}", self.bits),
+            ));
         }
         Ok(())
     }
@@ -297,7 +318,13 @@ fn disc_corner_area(a: f64, b: f64, r: f64) -> f64 {
     // integral of the full chord 2 sqrt(r^2-x^2) over [lo, hi]
     let full = |lo: f64, hi: f64| if hi > lo { 2.0 * (s(hi) - s(lo)) } else { 0.0 };
     // integral of b + sqrt(r^2-x^2) over [lo, hi]
-    let part = |lo: f64, hi: f64| if hi > lo { b * (hi - lo) + s(hi) - s(lo) } else { 0.0 };
+    let part = |lo: f64, hi: f64| {
+        if hi > lo {
+            b * (hi - lo) + s(hi) - s(lo)
+        } else {
+            0.0
+        }
+    };
     if b >= r {
         return full(-r, a);
     }
@@ -314,7 +341,8 @@ fn disc_corner_area(a: f64, b: f64, r: f64) -> f64 {
 pub fn disc_pixel_coverage(c: f64, r: f64, cx: f64, cy: f64, r_px: f64) -> f64 {
     let (x0, x1) = (c - 0.5 - cx, c + 0.5 - cx);
     let (y0, y1) = (r - 0.5 - cy, r + 0.5 - cy);
-    let a = disc_corner_area(x1, y1, r_px) - disc_corner_area(x0, y1, r_px)
+    let a = disc_corner_area(x1, y1, r_px)
+        - disc_corner_area(x0, y1, r_px)
         - disc_corner_area(x1, y0, r_px)
         + disc_corner_area(x0, y0, r_px);
     a.clamp(0.0, 1.0)
@@ -395,7 +423,11 @@ pub fn coverage_map(scene: &Scene) -> Vec<f64> {
     if let Some(ob) = &scene.outline {
         let n = blur_steps(ob.blur_dx_px.abs());
         for k in 0..n {
-            let f = if n == 1 { 0.0 } else { (k as f64 + 0.5) / n as f64 - 0.5 };
+            let f = if n == 1 {
+                0.0
+            } else {
+                (k as f64 + 0.5) / n as f64 - 0.5
+            };
             for rect in ob.rects(f * ob.blur_dx_px) {
                 add_rect(&mut alpha, w, h, rect, 1.0 / n as f64);
             }
@@ -405,8 +437,20 @@ pub fn coverage_map(scene: &Scene) -> Vec<f64> {
     let draw = |buf: &mut Vec<f64>, d: &Disc| {
         let n = blur_steps(d.blur_dx_px.hypot(d.blur_dy_px));
         for k in 0..n {
-            let f = if n == 1 { 0.0 } else { (k as f64 + 0.5) / n as f64 - 0.5 };
-            add_disc(buf, w, h, d.x_px + f * d.blur_dx_px, d.y_px + f * d.blur_dy_px, d.r_px, 1.0 / n as f64);
+            let f = if n == 1 {
+                0.0
+            } else {
+                (k as f64 + 0.5) / n as f64 - 0.5
+            };
+            add_disc(
+                buf,
+                w,
+                h,
+                d.x_px + f * d.blur_dx_px,
+                d.y_px + f * d.blur_dy_px,
+                d.r_px,
+                1.0 / n as f64,
+            );
         }
     };
     if uniform {
@@ -420,7 +464,12 @@ pub fn coverage_map(scene: &Scene) -> Vec<f64> {
         }
     } else {
         let mut order: Vec<usize> = (0..scene.discs.len()).collect();
-        order.sort_by(|&i, &j| scene.discs[i].z.total_cmp(&scene.discs[j].z).then(i.cmp(&j)));
+        order.sort_by(|&i, &j| {
+            scene.discs[i]
+                .z
+                .total_cmp(&scene.discs[j].z)
+                .then(i.cmp(&j))
+        });
         let mut scratch = vec![0.0; w * h];
         for i in order {
             let d = &scene.discs[i];
@@ -460,9 +509,13 @@ pub fn render_frame(scene: &Scene, opts: &FrameOptions, frame_index: u64) -> Res
     };
     let unit = if opts.bits == 16 { 257.0 } else { 1.0 };
     let mut rng = ChaCha8Rng::seed_from_u64(
-        opts.seed ^ frame_index.wrapping_add(1).wrapping_mul(0x9E37_79B9_7F4A_7C15),
+        opts.seed
+            ^ frame_index
+                .wrapping_add(1)
+                .wrapping_mul(0x9E37_79B9_7F4A_7C15),
     );
-    let noise = Normal::new(0.0, opts.noise_sigma.max(0.0)).map_err(|e| Error::param("noise_sigma", e.to_string()))?;
+    let noise = Normal::new(0.0, opts.noise_sigma.max(0.0))
+        .map_err(|e| Error::param("noise_sigma", e.to_string()))?;
     let (xc, yc) = (0.5 * (w as f64 - 1.0), 0.5 * (h as f64 - 1.0));
     let rr = (xc * xc + yc * yc).max(1.0);
     let mut levels = Vec::with_capacity(w * h);
@@ -516,7 +569,11 @@ pub fn visible_fractions(scene: &Scene) -> Vec<f64> {
                         && y >= -0.5
                         && x <= scene.width as f64 - 0.5
                         && y <= scene.height as f64 - 0.5;
-                    if inside && !front.iter().any(|o| (x - o.x_px).powi(2) + (y - o.y_px).powi(2) < o.r_px * o.r_px) {
+                    if inside
+                        && !front
+                            .iter()
+                            .any(|o| (x - o.x_px).powi(2) + (y - o.y_px).powi(2) < o.r_px * o.r_px)
+                    {
                         seen += 1;
                     }
                 }
@@ -576,10 +633,23 @@ mod tests {
         let total: f64 = alpha.iter().sum();
         let area = std::f64::consts::PI * 7.7 * 7.7;
         assert!((total - area).abs() < 1e-9, "{total} vs {area}");
-        let mx: f64 = alpha.iter().enumerate().map(|(i, a)| a * (i % 40) as f64).sum::<f64>() / total;
-        let my: f64 = alpha.iter().enumerate().map(|(i, a)| a * (i / 40) as f64).sum::<f64>() / total;
+        let mx: f64 = alpha
+            .iter()
+            .enumerate()
+            .map(|(i, a)| a * (i % 40) as f64)
+            .sum::<f64>()
+            / total;
+        let my: f64 = alpha
+            .iter()
+            .enumerate()
+            .map(|(i, a)| a * (i / 40) as f64)
+            .sum::<f64>()
+            / total;
         // pixel-centre sampling of the coverage moves the centroid by < 1e-3 px
-        assert!((mx - 19.23).abs() < 2e-3 && (my - 20.71).abs() < 2e-3, "{mx} {my}");
+        assert!(
+            (mx - 19.23).abs() < 2e-3 && (my - 20.71).abs() < 2e-3,
+            "{mx} {my}"
+        );
     }
 
     #[test]
@@ -645,7 +715,12 @@ mod tests {
         near.shade = 1.0;
         let mut far = Disc::new(26.0, 20.0, 6.0);
         far.shade = 0.5;
-        let scene = Scene { width: 50, height: 40, discs: vec![far, near], outline: None };
+        let scene = Scene {
+            width: 50,
+            height: 40,
+            discs: vec![far, near],
+            outline: None,
+        };
         let m = coverage_map(&scene);
         assert!((m[20 * 50 + 24] - 1.0).abs() < 1e-12); // inside both: the near level
         assert!((m[20 * 50 + 30] - 0.5).abs() < 1e-12); // far disc alone
@@ -661,8 +736,14 @@ mod tests {
             outline: None,
         };
         let o = FrameOptions::default();
-        assert_eq!(render_frame(&scene, &o, 3).unwrap(), render_frame(&scene, &o, 3).unwrap());
-        assert_ne!(render_frame(&scene, &o, 3).unwrap(), render_frame(&scene, &o, 4).unwrap());
+        assert_eq!(
+            render_frame(&scene, &o, 3).unwrap(),
+            render_frame(&scene, &o, 3).unwrap()
+        );
+        assert_ne!(
+            render_frame(&scene, &o, 3).unwrap(),
+            render_frame(&scene, &o, 4).unwrap()
+        );
     }
 }
 
@@ -736,7 +817,10 @@ struct Sample {
 fn read_particles(path: &std::path::Path) -> Result<Vec<Sample>> {
     use crate::io::{read_table, ColumnSpec};
     if !path.exists() {
-        return Err(Error::file(path, "missing: run `gdamp simulate` with --particles to record bead positions"));
+        return Err(Error::file(
+            path,
+            "missing: run `gdamp simulate` with --particles to record bead positions",
+        ));
     }
     let t = read_table(
         path,
@@ -748,20 +832,37 @@ fn read_particles(path: &std::path::Path) -> Result<Vec<Sample>> {
             ColumnSpec::required(&["z_m"]),
         ],
     )?;
-    let (ts, ids, xs, ys, zs) = (t.column(0), t.column(1), t.column(2), t.column(3), t.column(4));
+    let (ts, ids, xs, ys, zs) = (
+        t.column(0),
+        t.column(1),
+        t.column(2),
+        t.column(3),
+        t.column(4),
+    );
     let mut out: Vec<Sample> = Vec::new();
     for i in 0..t.len() {
         if ids[i] < 0.0 || ids[i].fract() != 0.0 || ids[i] > 1e7 {
-            return Err(Error::parse(path, t.line_of(i), format!("id must be a whole number >= 0, got {}", ids[i])));
+            return Err(Error::parse(
+                path,
+                t.line_of(i),
+                format!("id must be a whole number >= 0, got {}", ids[i]),
+            ));
         }
         let id = ids[i] as usize;
         if out.last().is_none_or(|s| s.t_s != ts[i]) {
             if let Some(s) = out.last() {
                 if ts[i] < s.t_s {
-                    return Err(Error::parse(path, t.line_of(i), format!("time {} s goes backwards (previous {} s)", ts[i], s.t_s)));
+                    return Err(Error::parse(
+                        path,
+                        t.line_of(i),
+                        format!("time {} s goes backwards (previous {} s)", ts[i], s.t_s),
+                    ));
                 }
             }
-            out.push(Sample { t_s: ts[i], xyz: Vec::new() });
+            out.push(Sample {
+                t_s: ts[i],
+                xyz: Vec::new(),
+            });
         }
         let s = out.last_mut().expect("pushed");
         if s.xyz.len() <= id {
@@ -795,16 +896,23 @@ fn interp(ts: &[f64], t: f64) -> (usize, f64) {
 /// (`frame,id,x_px,y_px,r_px,visible_fraction`) and `box_truth.csv`
 /// (`frame,x_px,y_px,left_px,right_px`). Frame k shows time k / fps; its
 /// exposure is centred on that time and the truth is the position then.
-pub fn render_run(sim_dir: &std::path::Path, out_dir: &std::path::Path, opts: &RenderOptions) -> Result<RenderSummary> {
+pub fn render_run(
+    sim_dir: &std::path::Path,
+    out_dir: &std::path::Path,
+    opts: &RenderOptions,
+) -> Result<RenderSummary> {
     use crate::io::{read_table, ColumnSpec};
     use rayon::prelude::*;
     use std::io::Write;
     opts.frame.validate()?;
     let run_path = sim_dir.join("run.json");
     let text = std::fs::read_to_string(&run_path).map_err(|e| Error::io(&run_path, e))?;
-    let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| Error::file(&run_path, format!("not JSON: {e}")))?;
+    let v: serde_json::Value = serde_json::from_str(&text)
+        .map_err(|e| Error::file(&run_path, format!("not JSON: {e}")))?;
     let exp: crate::config::Experiment = serde_json::from_value(
-        v.get("experiment").cloned().ok_or_else(|| Error::file(&run_path, "no `experiment` object"))?,
+        v.get("experiment")
+            .cloned()
+            .ok_or_else(|| Error::file(&run_path, "no `experiment` object"))?,
     )
     .map_err(|e| Error::file(&run_path, format!("bad `experiment`: {e}")))?;
     let fps = opts.fps.unwrap_or(exp.camera.fps);
@@ -813,17 +921,30 @@ pub fn render_run(sim_dir: &std::path::Path, out_dir: &std::path::Path, opts: &R
         return Err(Error::param("fps", format!("expected > 0, got {fps}")));
     }
     if !(scale.is_finite() && scale > 0.0) {
-        return Err(Error::param("scale-m-per-px", format!("expected > 0, got {scale}")));
+        return Err(Error::param(
+            "scale-m-per-px",
+            format!("expected > 0, got {scale}"),
+        ));
     }
     if !(opts.exposure_s >= 0.0 && opts.exposure_s.is_finite()) {
         return Err(Error::param("exposure-s", "expected >= 0 s"));
     }
     let traj_path = sim_dir.join("trajectory.csv");
-    let traj = read_table(&traj_path, &[ColumnSpec::required(&["t_s"]), ColumnSpec::required(&["box_x_m"])])?;
+    let traj = read_table(
+        &traj_path,
+        &[
+            ColumnSpec::required(&["t_s"]),
+            ColumnSpec::required(&["box_x_m"]),
+        ],
+    )?;
     let (tt, bx) = (traj.column(0).to_vec(), traj.column(1).to_vec());
     for i in 1..tt.len() {
         if tt[i] <= tt[i - 1] {
-            return Err(Error::parse(&traj_path, traj.line_of(i), "t_s must increase"));
+            return Err(Error::parse(
+                &traj_path,
+                traj.line_of(i),
+                "t_s must increase",
+            ));
         }
     }
     let parts = read_particles(&sim_dir.join("particles.csv"))?;
@@ -840,16 +961,25 @@ pub fn render_run(sim_dir: &std::path::Path, out_dir: &std::path::Path, opts: &R
     let width = ((xmax - xmin) / scale + 2.0 * opts.margin_px).ceil() as usize;
     let height = ((wid + 2.0 * wall) / scale + 2.0 * opts.margin_px).ceil() as usize;
     if width * height > 200_000_000 {
-        return Err(Error::param("scale-m-per-px", format!("frames of {width}x{height} px are too large")));
+        return Err(Error::param(
+            "scale-m-per-px",
+            format!("frames of {width}x{height} px are too large"),
+        ));
     }
     let ox = opts.margin_px - xmin / scale;
     let oy = 0.5 * (height as f64 - 1.0);
-    let t_end = opts.duration_s.map_or(tt[tt.len() - 1], |d| d.min(tt[tt.len() - 1]));
+    let t_end = opts
+        .duration_s
+        .map_or(tt[tt.len() - 1], |d| d.min(tt[tt.len() - 1]));
     let n_frames = (t_end * fps + 1e-9).floor() as usize + 1;
 
     let box_at = |t: f64| -> f64 {
         let (k, f) = interp(&tt, t);
-        if f == 0.0 { bx[k] } else { bx[k] + f * (bx[k + 1] - bx[k]) }
+        if f == 0.0 {
+            bx[k]
+        } else {
+            bx[k] + f * (bx[k + 1] - bx[k])
+        }
     };
     let beads_at = |t: f64| -> Vec<[f64; 3]> {
         let (k, f) = interp(&pt, t);
@@ -905,9 +1035,15 @@ pub fn render_run(sim_dir: &std::path::Path, out_dir: &std::path::Path, opts: &R
     let mut truth = crate::io::AtomicFile::create(out_dir.join("truth.csv"))?;
     let mut box_truth = crate::io::AtomicFile::create(out_dir.join("box_truth.csv"))?;
     let werr = |n: &str, e: std::io::Error| Error::io(out_dir.join(n), e);
-    writeln!(truth, "frame,id,x_px,y_px,r_px,visible_fraction").map_err(|e| werr("truth.csv", e))?;
-    writeln!(box_truth, "frame,x_px,y_px,left_px,right_px").map_err(|e| werr("box_truth.csv", e))?;
-    let bar = if opts.progress { indicatif::ProgressBar::new(n_frames as u64) } else { indicatif::ProgressBar::hidden() };
+    writeln!(truth, "frame,id,x_px,y_px,r_px,visible_fraction")
+        .map_err(|e| werr("truth.csv", e))?;
+    writeln!(box_truth, "frame,x_px,y_px,left_px,right_px")
+        .map_err(|e| werr("box_truth.csv", e))?;
+    let bar = if opts.progress {
+        indicatif::ProgressBar::new(n_frames as u64)
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
     let chunk = 64;
     for c0 in (0..n_frames).step_by(chunk) {
         let ks: Vec<usize> = (c0..(c0 + chunk).min(n_frames)).collect();
@@ -916,7 +1052,10 @@ pub fn render_run(sim_dir: &std::path::Path, out_dir: &std::path::Path, opts: &R
                 .map(|&k| {
                     let scene = scene_at(k);
                     let frame = render_frame(&scene, &opts.frame, k as u64)?;
-                    crate::track::frames_io::write_png(&out_dir.join(format!("{k:06}.png")), &frame)?;
+                    crate::track::frames_io::write_png(
+                        &out_dir.join(format!("{k:06}.png")),
+                        &frame,
+                    )?;
                     let vis = visible_fractions(&scene);
                     Ok((scene, vis))
                 })
@@ -924,13 +1063,17 @@ pub fn render_run(sim_dir: &std::path::Path, out_dir: &std::path::Path, opts: &R
         });
         for (k, r) in ks.iter().zip(rows) {
             let (scene, vis) = r?;
-            let ids: Vec<usize> = (0..n_beads).filter(|&i| beads_at(*k as f64 / fps)[i][0].is_finite()).collect();
+            let ids: Vec<usize> = (0..n_beads)
+                .filter(|&i| beads_at(*k as f64 / fps)[i][0].is_finite())
+                .collect();
             for ((d, v), id) in scene.discs.iter().zip(&vis).zip(ids) {
-                writeln!(truth, "{k},{id},{},{},{},{}", d.x_px, d.y_px, d.r_px, v).map_err(|e| werr("truth.csv", e))?;
+                writeln!(truth, "{k},{id},{},{},{},{}", d.x_px, d.y_px, d.r_px, v)
+                    .map_err(|e| werr("truth.csv", e))?;
             }
             if let Some(ob) = &scene.outline {
                 let (cx, cy) = ob.centre();
-                writeln!(box_truth, "{k},{cx},{cy},{},{}", ob.left_px, ob.right_px).map_err(|e| werr("box_truth.csv", e))?;
+                writeln!(box_truth, "{k},{cx},{cy},{},{}", ob.left_px, ob.right_px)
+                    .map_err(|e| werr("box_truth.csv", e))?;
             }
             bar.inc(1);
         }

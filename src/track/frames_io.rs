@@ -22,7 +22,11 @@ fn numeric_key(name: &str) -> (Vec<u128>, String) {
     let mut cur: Option<u128> = None;
     for ch in name.chars() {
         if let Some(d) = ch.to_digit(10) {
-            cur = Some(cur.unwrap_or(0).saturating_mul(10).saturating_add(d as u128));
+            cur = Some(
+                cur.unwrap_or(0)
+                    .saturating_mul(10)
+                    .saturating_add(d as u128),
+            );
         } else if let Some(n) = cur.take() {
             nums.push(n);
         }
@@ -156,7 +160,10 @@ impl Camera {
             ("bead_radius_px", cam.bead_radius_px),
         ] {
             if !(v.is_finite() && v > 0.0) {
-                return Err(Error::file(path, format!("`{k}` must be a positive number, got {v}")));
+                return Err(Error::file(
+                    path,
+                    format!("`{k}` must be a positive number, got {v}"),
+                ));
             }
         }
         Ok(cam)
@@ -176,20 +183,46 @@ mod tests {
     #[test]
     fn numeric_sort_and_round_trip() {
         let dir = tempfile::tempdir().unwrap();
-        let f8 = GrayFrame::from_f64(5, 3, &[0.0, 10.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 80.0, 90.0, 100.0, 110.0, 120.0, 130.0, 255.0], 8).unwrap();
-        let f16 = GrayFrame::from_f64(5, 3, &(0..15).map(|k| (k * 4000) as f64).collect::<Vec<_>>(), 16).unwrap();
+        let f8 = GrayFrame::from_f64(
+            5,
+            3,
+            &[
+                0.0, 10.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 80.0, 90.0, 100.0, 110.0, 120.0,
+                130.0, 255.0,
+            ],
+            8,
+        )
+        .unwrap();
+        let f16 = GrayFrame::from_f64(
+            5,
+            3,
+            &(0..15).map(|k| (k * 4000) as f64).collect::<Vec<_>>(),
+            16,
+        )
+        .unwrap();
         for name in ["img10.png", "img2.png", "img1.tiff"] {
             write_png(&dir.path().join(name), &f8).unwrap();
         }
         write_png(&dir.path().join("x16.png"), &f16).unwrap();
         std::fs::write(dir.path().join("notes.txt"), "x").unwrap();
         let list = list_frames(dir.path()).unwrap();
-        let names: Vec<String> = list.iter().map(|p| p.file_name().unwrap().to_string_lossy().into_owned()).collect();
+        let names: Vec<String> = list
+            .iter()
+            .map(|p| p.file_name().unwrap().to_string_lossy().into_owned())
+            .collect();
         assert_eq!(names, ["img1.tiff", "img2.png", "img10.png", "x16.png"]);
         assert_eq!(read_frame(&dir.path().join("img2.png")).unwrap(), f8);
         assert_eq!(read_frame(&dir.path().join("x16.png")).unwrap(), f16);
         // a TIFF written by the image crate decodes too
-        let img = image::GrayImage::from_raw(5, 3, match &f8.pixels { Pixels::U8(p) => p.clone(), _ => unreachable!() }).unwrap();
+        let img = image::GrayImage::from_raw(
+            5,
+            3,
+            match &f8.pixels {
+                Pixels::U8(p) => p.clone(),
+                _ => unreachable!(),
+            },
+        )
+        .unwrap();
         img.save(dir.path().join("real.tif")).unwrap();
         assert_eq!(read_frame(&dir.path().join("real.tif")).unwrap(), f8);
     }

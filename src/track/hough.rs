@@ -111,10 +111,13 @@ impl HoughOptions {
         }
         if let Some(t) = self.edge_threshold {
             if !(t > 0.0 && t.is_finite()) {
-                return Err(Error::param("edge_threshold", "expected > 0 grey levels per px"));
+                return Err(Error::param(
+                    "edge_threshold",
+                    "expected > 0 grey levels per px",
+                ));
             }
         }
-        if !(self.threshold_sigmas > 0.0) {
+        if !self.threshold_sigmas.is_finite() || self.threshold_sigmas <= 0.0 {
             return Err(Error::param("threshold_sigmas", "expected > 0"));
         }
         Ok(())
@@ -201,7 +204,13 @@ fn sobel_noise<T: Level>(px: &[T], w: usize, h: usize) -> f64 {
     let (mut gx, mut gy) = (vec![0i32; w], vec![0i32; w]);
     let mut r = 1;
     while r + 1 < h {
-        sobel_row(&px[(r - 1) * w..r * w], &px[r * w..(r + 1) * w], &px[(r + 1) * w..(r + 2) * w], &mut gx, &mut gy);
+        sobel_row(
+            &px[(r - 1) * w..r * w],
+            &px[r * w..(r + 1) * w],
+            &px[(r + 1) * w..(r + 2) * w],
+            &mut gx,
+            &mut gy,
+        );
         vals.extend(gx[1..w - 1].iter().map(|v| v.abs()));
         r += 16;
     }
@@ -225,7 +234,13 @@ fn edge_map_typed<T: Level>(px: &[T], w: usize, h: usize, thr_raw: f64) -> EdgeM
         if r == 0 || r + 1 >= h || w < 3 {
             continue;
         }
-        sobel_row(&px[(r - 1) * w..r * w], &px[r * w..(r + 1) * w], &px[(r + 1) * w..(r + 2) * w], &mut gx, &mut gy);
+        sobel_row(
+            &px[(r - 1) * w..r * w],
+            &px[r * w..(r + 1) * w],
+            &px[(r + 1) * w..(r + 2) * w],
+            &mut gx,
+            &mut gy,
+        );
         // branch-free threshold over the row (vectorises), then a sparse scan
         if T::NARROW {
             for ((o, &x), &y) in hot.iter_mut().zip(&gx).zip(&gy) {
@@ -288,7 +303,9 @@ fn vote_radii(opts: &HoughOptions) -> Vec<f32> {
         return vec![a as f32];
     }
     let n = (b - a).ceil() as usize;
-    (0..=n).map(|k| (a + (b - a) * k as f64 / n as f64) as f32).collect()
+    (0..=n)
+        .map(|k| (a + (b - a) * k as f64 / n as f64) as f32)
+        .collect()
 }
 
 /// Accumulates the votes of `edges` for one polarity (sign -1: dark discs,
@@ -332,7 +349,14 @@ fn sum3(acc: &[u16], w: usize, h: usize, c: usize, r: usize) -> u32 {
 
 /// Candidates (cells whose 3x3 sum reaches `min_votes`), strongest first,
 /// thinned by non-maximum suppression.
-fn find_peaks(acc: &[u16], w: usize, h: usize, min_votes: u32, min_dist: f64, polarity: Polarity) -> Vec<Peak> {
+fn find_peaks(
+    acc: &[u16],
+    w: usize,
+    h: usize,
+    min_votes: u32,
+    min_dist: f64,
+    polarity: Polarity,
+) -> Vec<Peak> {
     // A cell whose 3x3 sum reaches min_votes has a neighbour holding at least
     // min_votes / 9: visit only the neighbourhoods of such cells (exact, and
     // cheap because votes are concentrated).
@@ -375,7 +399,8 @@ fn nms(cands: Vec<(u32, usize)>, w: usize, min_dist: f64, polarity: Polarity) ->
     let mut out: Vec<Peak> = Vec::new();
     let d2 = min_dist * min_dist;
     let cell = min_dist.max(1.0);
-    let mut grid: std::collections::HashMap<(i64, i64), Vec<usize>> = std::collections::HashMap::new();
+    let mut grid: std::collections::HashMap<(i64, i64), Vec<usize>> =
+        std::collections::HashMap::new();
     for (s, i) in cands {
         let (x, y) = ((i % w) as f64, (i / w) as f64);
         let (gx, gy) = ((x / cell).floor() as i64, (y / cell).floor() as i64);
@@ -383,7 +408,10 @@ fn nms(cands: Vec<(u32, usize)>, w: usize, min_dist: f64, polarity: Polarity) ->
         'outer: for bx in gx - 1..=gx + 1 {
             for by in gy - 1..=gy + 1 {
                 if let Some(list) = grid.get(&(bx, by)) {
-                    if list.iter().any(|&k| (out[k].x - x).powi(2) + (out[k].y - y).powi(2) < d2) {
+                    if list
+                        .iter()
+                        .any(|&k| (out[k].x - x).powi(2) + (out[k].y - y).powi(2) < d2)
+                    {
                         free = false;
                         break 'outer;
                     }
@@ -450,7 +478,9 @@ fn radius_mode(em: &EdgeMap, cx: f64, cy: f64, sign: f64, opts: &HoughOptions, h
     // smooth over 3 bins, take the maximum
     let mut best = (0u32, 0.5 * (opts.radius_min_px + opts.radius_max_px));
     for i in 0..nb {
-        let s = hist[i] + if i > 0 { hist[i - 1] } else { 0 } + if i + 1 < nb { hist[i + 1] } else { 0 };
+        let s = hist[i]
+            + if i > 0 { hist[i - 1] } else { 0 }
+            + if i + 1 < nb { hist[i + 1] } else { 0 };
         if s > best.0 {
             best = (s, a + (i as f64 + 0.5) * 0.5);
         }
@@ -460,7 +490,10 @@ fn radius_mode(em: &EdgeMap, cx: f64, cy: f64, sign: f64, opts: &HoughOptions, h
 
 /// Circles of the coarse stage: accumulator peaks with vote-centroid centres
 /// and a first radius.
-pub(crate) fn coarse_circles(frame: &GrayFrame, opts: &HoughOptions) -> Result<(Vec<Detection>, EdgeMap)> {
+pub(crate) fn coarse_circles(
+    frame: &GrayFrame,
+    opts: &HoughOptions,
+) -> Result<(Vec<Detection>, EdgeMap)> {
     let (w, h) = (frame.width, frame.height);
     opts.validate(w, h)?;
     let thr = raw_threshold(frame, opts);
@@ -472,7 +505,9 @@ pub(crate) fn coarse_circles(frame: &GrayFrame, opts: &HoughOptions) -> Result<(
         None => &[Polarity::Dark, Polarity::Bright],
     };
     let rmin = opts.radius_min_px;
-    let min_votes = (opts.min_votes_fraction * 2.0 * std::f64::consts::PI * rmin).ceil().max(3.0) as u32;
+    let min_votes = (opts.min_votes_fraction * 2.0 * std::f64::consts::PI * rmin)
+        .ceil()
+        .max(3.0) as u32;
     let min_dist = opts.min_distance_px.unwrap_or(0.75 * rmin);
     let mut out = Vec::new();
     let mut acc = vec![0u16; w * h];
@@ -537,7 +572,10 @@ pub fn detect_circles(frame: &GrayFrame, opts: &HoughOptions) -> Result<Vec<Dete
     // Two peaks can refine onto one disc (a radius range votes rings around
     // each centre; a ghost can show in the other polarity's map): keep the
     // stronger of any two closer than the suppression distance.
-    let mut found = dedup(found, opts.min_distance_px.unwrap_or(0.75 * opts.radius_min_px));
+    let mut found = dedup(
+        found,
+        opts.min_distance_px.unwrap_or(0.75 * opts.radius_min_px),
+    );
     if opts.polarity.is_none() {
         // refined circles of opposite polarity may not overlap either
         found = drop_opposite_overlaps(found);
@@ -573,7 +611,9 @@ fn dedup(mut v: Vec<Detection>, min_dist: f64) -> Vec<Detection> {
 /// masking, so touching discs do not pull each other.
 fn refine_all(frame: &GrayFrame, coarse: &[Detection], opts: &HoughOptions) -> Vec<Detection> {
     let near = |a: &Detection, b: &Detection| dist2(a, b) < (a.r_px + b.r_px + 6.0).powi(2);
-    let stronger = |a: &Detection, b: &Detection, i: usize, j: usize| a.score > b.score || (a.score == b.score && j < i);
+    let stronger = |a: &Detection, b: &Detection, i: usize, j: usize| {
+        a.score > b.score || (a.score == b.score && j < i)
+    };
     let mut pass1 = Vec::with_capacity(coarse.len());
     for (i, d) in coarse.iter().enumerate() {
         let all: Vec<(f64, f64, f64)> = coarse
@@ -589,13 +629,18 @@ fn refine_all(frame: &GrayFrame, coarse: &[Detection], opts: &HoughOptions) -> V
                 .filter(|&(j, o)| j != i && stronger(o, d, i, j) && near(o, d))
                 .map(|(_, o)| (o.x_px, o.y_px, o.r_px))
                 .collect();
-            (strong.len() < all.len()).then(|| refine_disc(frame, d, &strong, opts)).flatten()
+            (strong.len() < all.len())
+                .then(|| refine_disc(frame, d, &strong, opts))
+                .flatten()
         });
         if let Some(f) = fit {
             pass1.push(f);
         }
     }
-    let pass1 = dedup(pass1, opts.min_distance_px.unwrap_or(0.75 * opts.radius_min_px));
+    let pass1 = dedup(
+        pass1,
+        opts.min_distance_px.unwrap_or(0.75 * opts.radius_min_px),
+    );
     let mut out = Vec::with_capacity(pass1.len());
     for (i, d) in pass1.iter().enumerate() {
         let neigh: Vec<(f64, f64, f64)> = pass1
@@ -611,7 +656,15 @@ fn refine_all(frame: &GrayFrame, coarse: &[Detection], opts: &HoughOptions) -> V
 }
 
 /// Unmasked pixels (x, y, level) with `lo <= rho <= hi` from (cx, cy).
-fn gather(frame: &GrayFrame, cx: f64, cy: f64, lo: f64, hi: f64, neigh: &[(f64, f64, f64)], out: &mut Vec<(f64, f64, f64)>) {
+fn gather(
+    frame: &GrayFrame,
+    cx: f64,
+    cy: f64,
+    lo: f64,
+    hi: f64,
+    neigh: &[(f64, f64, f64)],
+    out: &mut Vec<(f64, f64, f64)>,
+) {
     out.clear();
     let (w, h) = (frame.width as i64, frame.height as i64);
     let k = hi.ceil() as i64 + 1;
@@ -639,9 +692,18 @@ fn median_of(v: &mut [f64]) -> Option<f64> {
 }
 
 /// Gauss-Newton fit of the disc model around one coarse circle.
-fn refine_disc(frame: &GrayFrame, d: &Detection, neigh: &[(f64, f64, f64)], opts: &HoughOptions) -> Option<Detection> {
+fn refine_disc(
+    frame: &GrayFrame,
+    d: &Detection,
+    neigh: &[(f64, f64, f64)],
+    opts: &HoughOptions,
+) -> Option<Detection> {
     let (mut cx, mut cy, mut r) = (d.x_px, d.y_px, d.r_px);
-    let sign = if d.polarity == Polarity::Dark { -1.0 } else { 1.0 };
+    let sign = if d.polarity == Polarity::Dark {
+        -1.0
+    } else {
+        1.0
+    };
     let mut px: Vec<(f64, f64, f64)> = Vec::new();
     // initial levels: medians outside and inside the rim
     gather(frame, cx, cy, r + 1.5, r + 3.0, neigh, &mut px);
@@ -713,6 +775,7 @@ fn refine_disc(frame: &GrayFrame, d: &Detection, neigh: &[(f64, f64, f64)], opts
                 }
             }
         }
+        #[allow(clippy::needless_range_loop)] // mirror the upper triangle
         for a in 0..6 {
             for b in 0..a {
                 jtj[a][b] = jtj[b][a];
@@ -722,7 +785,9 @@ fn refine_disc(frame: &GrayFrame, d: &Detection, neigh: &[(f64, f64, f64)], opts
         }
         let delta = solve6(jtj, jtr)?;
         // limit the step so one iteration cannot jump off the disc
-        let step = (delta[0] * delta[0] + delta[1] * delta[1]).sqrt().max(delta[2].abs());
+        let step = (delta[0] * delta[0] + delta[1] * delta[1])
+            .sqrt()
+            .max(delta[2].abs());
         let lim = 0.25 * r.max(4.0);
         let f = if step > lim { lim / step } else { 1.0 };
         cx += f * delta[0];
@@ -776,20 +841,32 @@ fn solve6(a: [[f64; 6]; 6], b: [f64; 6]) -> Option<[f64; 6]> {
     out.iter().all(|v| v.is_finite()).then_some(out)
 }
 
+/// An accumulator peak for tests: (x_px, y_px, 3x3 votes).
+pub type PeakVotes = (f64, f64, u32);
+
 /// The slow, obviously right twin of the coarse stage: a floating-point Sobel
 /// at every pixel through [`GrayFrame::get`], votes into a floating map, 3x3
 /// sums at every cell, brute-force suppression. Returns the peaks (no
 /// refinement) and the vote map, for comparison with the fast path.
-pub fn reference_accumulator(frame: &GrayFrame, opts: &HoughOptions, polarity: Polarity) -> Result<(Vec<(f64, f64, u32)>, Vec<u32>)> {
+pub fn reference_accumulator(
+    frame: &GrayFrame,
+    opts: &HoughOptions,
+    polarity: Polarity,
+) -> Result<(Vec<PeakVotes>, Vec<u32>)> {
     let (w, h) = (frame.width, frame.height);
     opts.validate(w, h)?;
     let thr = raw_threshold(frame, opts);
     let radii = vote_radii(opts);
-    let sign = if polarity == Polarity::Dark { -1.0f32 } else { 1.0 };
+    let sign = if polarity == Polarity::Dark {
+        -1.0f32
+    } else {
+        1.0
+    };
     let mut acc = vec![0u32; w * h];
     for r in 1..h.saturating_sub(1) {
         for c in 1..w.saturating_sub(1) {
-            let p = |dc: i64, dr: i64| frame.get((c as i64 + dc) as usize, (r as i64 + dr) as usize);
+            let p =
+                |dc: i64, dr: i64| frame.get((c as i64 + dc) as usize, (r as i64 + dr) as usize);
             let gx = p(1, -1) + 2.0 * p(1, 0) + p(1, 1) - p(-1, -1) - 2.0 * p(-1, 0) - p(-1, 1);
             let gy = p(-1, 1) + 2.0 * p(0, 1) + p(1, 1) - p(-1, -1) - 2.0 * p(0, -1) - p(1, -1);
             if gx * gx + gy * gy <= (thr * thr).floor() {
@@ -808,7 +885,9 @@ pub fn reference_accumulator(frame: &GrayFrame, opts: &HoughOptions, polarity: P
             }
         }
     }
-    let min_votes = (opts.min_votes_fraction * 2.0 * std::f64::consts::PI * opts.radius_min_px).ceil().max(3.0) as u32;
+    let min_votes = (opts.min_votes_fraction * 2.0 * std::f64::consts::PI * opts.radius_min_px)
+        .ceil()
+        .max(3.0) as u32;
     let mut cands = Vec::new();
     for r in 0..h {
         for c in 0..w {
@@ -834,14 +913,24 @@ pub fn reference_accumulator(frame: &GrayFrame, opts: &HoughOptions, polarity: P
 
 /// The fast path's vote map for one polarity (for tests against
 /// [`reference_accumulator`]).
-pub fn fast_accumulator(frame: &GrayFrame, opts: &HoughOptions, polarity: Polarity) -> Result<(Vec<(f64, f64, u32)>, Vec<u16>)> {
+pub fn fast_accumulator(
+    frame: &GrayFrame,
+    opts: &HoughOptions,
+    polarity: Polarity,
+) -> Result<(Vec<PeakVotes>, Vec<u16>)> {
     let (w, h) = (frame.width, frame.height);
     opts.validate(w, h)?;
     let em = edge_map(frame, raw_threshold(frame, opts));
     let mut acc = vec![0u16; w * h];
-    let sign = if polarity == Polarity::Dark { -1.0 } else { 1.0 };
+    let sign = if polarity == Polarity::Dark {
+        -1.0
+    } else {
+        1.0
+    };
     vote(&em.edges, w, h, &vote_radii(opts), sign, &mut acc);
-    let min_votes = (opts.min_votes_fraction * 2.0 * std::f64::consts::PI * opts.radius_min_px).ceil().max(3.0) as u32;
+    let min_votes = (opts.min_votes_fraction * 2.0 * std::f64::consts::PI * opts.radius_min_px)
+        .ceil()
+        .max(3.0) as u32;
     let md = opts.min_distance_px.unwrap_or(0.75 * opts.radius_min_px);
     let peaks = find_peaks(&acc, w, h, min_votes, md, polarity)
         .into_iter()

@@ -193,9 +193,23 @@ mod tests {
                 _ => vec![a, b],
             });
         }
-        let pts = link_tracks(&frames, &LinkOptions { max_step_px: 8.0, max_gap_frames: 2 });
-        let ids_a: Vec<usize> = pts.iter().filter(|p| p.y_px > 100.0).map(|p| p.track_id).collect();
-        let ids_b: Vec<usize> = pts.iter().filter(|p| p.y_px < 100.0).map(|p| p.track_id).collect();
+        let pts = link_tracks(
+            &frames,
+            &LinkOptions {
+                max_step_px: 8.0,
+                max_gap_frames: 2,
+            },
+        );
+        let ids_a: Vec<usize> = pts
+            .iter()
+            .filter(|p| p.y_px > 100.0)
+            .map(|p| p.track_id)
+            .collect();
+        let ids_b: Vec<usize> = pts
+            .iter()
+            .filter(|p| p.y_px < 100.0)
+            .map(|p| p.track_id)
+            .collect();
         assert!(ids_a.iter().all(|&i| i == ids_a[0]), "{ids_a:?}");
         assert!(ids_b.iter().all(|&i| i == ids_b[0]), "{ids_b:?}");
         assert_ne!(ids_a[0], ids_b[0]);
@@ -203,8 +217,22 @@ mod tests {
 
     #[test]
     fn long_gap_starts_a_new_track_and_far_jump_is_not_linked() {
-        let frames = vec![vec![det(10.0, 10.0)], vec![], vec![], vec![], vec![], vec![det(10.0, 10.0)], vec![det(60.0, 10.0)]];
-        let pts = link_tracks(&frames, &LinkOptions { max_step_px: 5.0, max_gap_frames: 3 });
+        let frames = vec![
+            vec![det(10.0, 10.0)],
+            vec![],
+            vec![],
+            vec![],
+            vec![],
+            vec![det(10.0, 10.0)],
+            vec![det(60.0, 10.0)],
+        ];
+        let pts = link_tracks(
+            &frames,
+            &LinkOptions {
+                max_step_px: 5.0,
+                max_gap_frames: 3,
+            },
+        );
         let ids: Vec<usize> = pts.iter().map(|p| p.track_id).collect();
         assert_eq!(ids, vec![0, 1, 2]);
     }

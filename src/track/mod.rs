@@ -108,7 +108,10 @@ fn csv_writer(dir: &Path, name: &str, header: &str) -> Result<crate::io::AtomicF
 }
 
 /// Measures one decoded frame: circles, then box (needs no circles).
-pub fn measure_frame(frame: &GrayFrame, opts: &TrackOptions) -> Result<(Vec<Detection>, Option<BoxFound>)> {
+pub fn measure_frame(
+    frame: &GrayFrame,
+    opts: &TrackOptions,
+) -> Result<(Vec<Detection>, Option<BoxFound>)> {
     let dets = detect_circles(frame, &opts.hough)?;
     let found_box = match &opts.box_finder {
         Some(b) => walls::find_box(frame, b)?,
@@ -154,10 +157,16 @@ pub fn track_frames(dir: &Path, out: &Path, opts: &TrackOptions) -> Result<Track
     let start = Instant::now();
     let files = frames_io::list_frames(dir)?;
     if !(opts.fps.is_finite() && opts.fps > 0.0) {
-        return Err(Error::param("fps", format!("expected > 0 frames per second, got {}", opts.fps)));
+        return Err(Error::param(
+            "fps",
+            format!("expected > 0 frames per second, got {}", opts.fps),
+        ));
     }
     if !(opts.scale_m_per_px.is_finite() && opts.scale_m_per_px > 0.0) {
-        return Err(Error::param("scale-m-per-px", format!("expected > 0, got {}", opts.scale_m_per_px)));
+        return Err(Error::param(
+            "scale-m-per-px",
+            format!("expected > 0, got {}", opts.scale_m_per_px),
+        ));
     }
     crate::io::create_dir(out)?;
     if let Some(d) = &opts.overlay_dir {
@@ -177,8 +186,10 @@ pub fn track_frames(dir: &Path, out: &Path, opts: &TrackOptions) -> Result<Track
         indicatif::ProgressBar::hidden()
     };
     bar.set_style(
-        indicatif::ProgressStyle::with_template("track {bar:40} {pos}/{len} frames {per_sec} eta {eta}")
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        indicatif::ProgressStyle::with_template(
+            "track {bar:40} {pos}/{len} frames {per_sec} eta {eta}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     let mut linker = link::Linker::new(opts.link.clone());
     let mut sum = TrackSummary {
@@ -201,7 +212,10 @@ pub fn track_frames(dir: &Path, out: &Path, opts: &TrackOptions) -> Result<Track
         });
         for (k, res) in results.into_iter().enumerate() {
             let frame = c * chunk + k;
-            let name = paths[k].file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+            let name = paths[k]
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default();
             let r = match res {
                 Ok(r) => r,
                 Err(e) => {
@@ -238,14 +252,29 @@ pub fn track_frames(dir: &Path, out: &Path, opts: &TrackOptions) -> Result<Track
             sum.link_s += (t1 - t0).as_secs_f64();
             sum.detections += r.dets.len();
             for d in &r.dets {
-                writeln!(det_csv, "{frame},{},{},{},{}", d.x_px, d.y_px, d.r_px, d.score).map_err(|e| werr("detections.csv", e))?;
+                writeln!(
+                    det_csv,
+                    "{frame},{},{},{},{}",
+                    d.x_px, d.y_px, d.r_px, d.score
+                )
+                .map_err(|e| werr("detections.csv", e))?;
             }
             for p in &pts {
-                writeln!(trk_csv, "{frame},{},{},{},{}", p.track_id, p.x_px, p.y_px, p.r_px).map_err(|e| werr("tracks.csv", e))?;
+                writeln!(
+                    trk_csv,
+                    "{frame},{},{},{},{}",
+                    p.track_id, p.x_px, p.y_px, p.r_px
+                )
+                .map_err(|e| werr("tracks.csv", e))?;
             }
             if let Some(b) = &r.found_box {
                 sum.frames_with_box += 1;
-                writeln!(box_csv, "{frame},{},{},{},{}", b.x_px, b.y_px, b.left_px, b.right_px).map_err(|e| werr("box.csv", e))?;
+                writeln!(
+                    box_csv,
+                    "{frame},{},{},{},{}",
+                    b.x_px, b.y_px, b.left_px, b.right_px
+                )
+                .map_err(|e| werr("box.csv", e))?;
                 let inside: Vec<&Detection> = r
                     .dets
                     .iter()
@@ -286,14 +315,23 @@ pub fn track_frames(dir: &Path, out: &Path, opts: &TrackOptions) -> Result<Track
     traj_csv.commit()?;
     sum.write_s += t0.elapsed().as_secs_f64();
     sum.tracks = linker.tracks_started();
-    sum.detect_mpx_per_s = if sum.detect_s > 0.0 { pixels / 1e6 / sum.detect_s } else { 0.0 };
+    sum.detect_mpx_per_s = if sum.detect_s > 0.0 {
+        pixels / 1e6 / sum.detect_s
+    } else {
+        0.0
+    };
     sum.wall_s = start.elapsed().as_secs_f64();
     Ok(sum)
 }
 
 /// Draws the detections (red circles, centre cross) and the box faces
 /// (green lines) on a colour copy of `frame` and writes it as PNG.
-pub fn write_overlay(path: &Path, frame: &GrayFrame, dets: &[Detection], found: Option<&BoxFound>) -> Result<()> {
+pub fn write_overlay(
+    path: &Path,
+    frame: &GrayFrame,
+    dets: &[Detection],
+    found: Option<&BoxFound>,
+) -> Result<()> {
     let (w, h) = (frame.width, frame.height);
     let scale = 255.0 / frame.max_level();
     let mut rgb = vec![0u8; w * h * 3];
@@ -311,7 +349,11 @@ pub fn write_overlay(path: &Path, frame: &GrayFrame, dets: &[Detection], found: 
         }
     };
     for d in dets {
-        let col = if d.polarity == Polarity::Dark { [255, 40, 40] } else { [40, 120, 255] };
+        let col = if d.polarity == Polarity::Dark {
+            [255, 40, 40]
+        } else {
+            [40, 120, 255]
+        };
         let n = (2.0 * std::f64::consts::PI * d.r_px * 1.5).ceil().max(8.0) as usize;
         for k in 0..n {
             let a = k as f64 / n as f64 * std::f64::consts::TAU;
@@ -343,4 +385,3 @@ pub fn write_overlay(path: &Path, frame: &GrayFrame, dets: &[Detection], found: 
     .map_err(|e| Error::file(path, format!("cannot encode overlay: {e}")))?;
     crate::io::write_atomic(path, &buf)
 }
-

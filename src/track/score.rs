@@ -114,11 +114,19 @@ pub struct Score {
 impl Score {
     /// Matched / true (1 when there is nothing to find).
     pub fn recall(&self) -> f64 {
-        if self.n_true == 0 { 1.0 } else { self.n_matched as f64 / self.n_true as f64 }
+        if self.n_true == 0 {
+            1.0
+        } else {
+            self.n_matched as f64 / self.n_true as f64
+        }
     }
     /// Matched / found (1 when nothing was found).
     pub fn precision(&self) -> f64 {
-        if self.n_found == 0 { 1.0 } else { self.n_matched as f64 / self.n_found as f64 }
+        if self.n_found == 0 {
+            1.0
+        } else {
+            self.n_matched as f64 / self.n_found as f64
+        }
     }
     /// RMS centre error of the matched pairs (px).
     pub fn centre_rms_px(&self) -> f64 {
@@ -154,7 +162,11 @@ pub fn score_circles(found: &[Circle], truth: &[Circle], gate_fraction: f64) -> 
         }
     }
     let assign = hungarian(&cost, n, m);
-    let mut s = Score { n_true: n, n_found: m, ..Default::default() };
+    let mut s = Score {
+        n_true: n,
+        n_found: m,
+        ..Default::default()
+    };
     for (i, a) in assign.iter().enumerate() {
         if let Some(j) = *a {
             if cost[i * m + j] < big {
@@ -199,7 +211,11 @@ mod tests {
             let m = rng.random_range(n..7);
             let cost: Vec<f64> = (0..n * m).map(|_| rng.random_range(0.0..10.0)).collect();
             let a = hungarian(&cost, n, m);
-            let total: f64 = a.iter().enumerate().map(|(i, j)| cost[i * m + j.unwrap()]).sum();
+            let total: f64 = a
+                .iter()
+                .enumerate()
+                .map(|(i, j)| cost[i * m + j.unwrap()])
+                .sum();
             assert!((total - brute(&cost, n, m)).abs() < 1e-9);
             let mut cols: Vec<usize> = a.iter().map(|j| j.unwrap()).collect();
             cols.sort();
@@ -216,8 +232,30 @@ mod tests {
 
     #[test]
     fn score_counts_and_gates() {
-        let t = [Circle { x_px: 0.0, y_px: 0.0, r_px: 10.0 }, Circle { x_px: 30.0, y_px: 0.0, r_px: 10.0 }];
-        let f = [Circle { x_px: 0.3, y_px: 0.4, r_px: 10.2 }, Circle { x_px: 36.0, y_px: 0.0, r_px: 10.0 }];
+        let t = [
+            Circle {
+                x_px: 0.0,
+                y_px: 0.0,
+                r_px: 10.0,
+            },
+            Circle {
+                x_px: 30.0,
+                y_px: 0.0,
+                r_px: 10.0,
+            },
+        ];
+        let f = [
+            Circle {
+                x_px: 0.3,
+                y_px: 0.4,
+                r_px: 10.2,
+            },
+            Circle {
+                x_px: 36.0,
+                y_px: 0.0,
+                r_px: 10.0,
+            },
+        ];
         let s = score_circles(&f, &t, 0.5);
         assert_eq!(s.n_matched, 1);
         assert!((s.centre_rms_px() - 0.5).abs() < 1e-12);

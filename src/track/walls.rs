@@ -80,7 +80,13 @@ fn inner_faces(sums: &[f64], k: usize) -> Option<(usize, usize, usize, usize)> {
         return None;
     }
     let d: Vec<f64> = (0..n)
-        .map(|i| if i < k || i + k >= n { 0.0 } else { sums[i + k] - sums[i - k] })
+        .map(|i| {
+            if i < k || i + k >= n {
+                0.0
+            } else {
+                sums[i + k] - sums[i - k]
+            }
+        })
         .collect();
     let peak = d.iter().fold(0.0f64, |m, v| m.max(v.abs()));
     if peak <= 0.0 {
@@ -95,7 +101,11 @@ fn inner_faces(sums: &[f64], k: usize) -> Option<(usize, usize, usize, usize)> {
     // inner faces between f and g: the first rise after f, then the last fall before g
     let inner = |f: usize, g: usize| -> Option<(usize, usize)> {
         let a = rises.iter().copied().find(|&i| i > f + 2 && i < g)?;
-        let b = falls.iter().copied().rev().find(|&i| i < g.saturating_sub(2) && i > a + 4)?;
+        let b = falls
+            .iter()
+            .copied()
+            .rev()
+            .find(|&i| i < g.saturating_sub(2) && i > a + 4)?;
         Some((a, b))
     };
     let mut best: Option<(f64, usize, usize)> = None;
@@ -132,11 +142,17 @@ fn refine_face(
     for l in lines {
         let before = (1..=3).map(|k| get(l, at - h - k)).sum::<f64>() / 3.0;
         let after = (1..=3).map(|k| get(l, at + h + k)).sum::<f64>() / 3.0;
-        let (obj, bg) = if object_before { (before, after) } else { (after, before) };
+        let (obj, bg) = if object_before {
+            (before, after)
+        } else {
+            (after, before)
+        };
         if (bg - obj).abs() < 1e-9 {
             continue;
         }
-        let sum_f: f64 = (at - h..=at + h).map(|i| (get(l, i) - obj) / (bg - obj)).sum();
+        let sum_f: f64 = (at - h..=at + h)
+            .map(|i| (get(l, i) - obj) / (bg - obj))
+            .sum();
         let e = if object_before {
             (at + h) as f64 + 0.5 - sum_f
         } else {
@@ -169,7 +185,10 @@ fn refine_face(
     }
     let mut tmp = clean.clone();
     let med = median(&mut tmp);
-    let kept: Vec<f64> = clean.into_iter().filter(|e| (e - med).abs() <= 0.5).collect();
+    let kept: Vec<f64> = clean
+        .into_iter()
+        .filter(|e| (e - med).abs() <= 0.5)
+        .collect();
     Some(kept.iter().sum::<f64>() / kept.len() as f64)
 }
 
@@ -177,10 +196,16 @@ fn refine_face(
 pub fn find_box(frame: &GrayFrame, opts: &BoxOptions) -> Result<Option<BoxFound>> {
     let (w, h) = (frame.width, frame.height);
     if w < 16 || h < 16 {
-        return Err(Error::invalid(format!("frame of {w}x{h} px is too small to hold a box")));
+        return Err(Error::invalid(format!(
+            "frame of {w}x{h} px is too small to hold a box"
+        )));
     }
     // work with "background-ness": larger where there is no object
-    let s = if opts.polarity == Polarity::Dark { 1.0 } else { -1.0 };
+    let s = if opts.polarity == Polarity::Dark {
+        1.0
+    } else {
+        -1.0
+    };
     let px = |c: usize, r: usize| s * frame.get(c, r);
     let col_sums: Vec<f64> = (0..w).map(|c| (0..h).map(|r| px(c, r)).sum()).collect();
     let Some((fl, a, b, gr)) = inner_faces(&col_sums, opts.edge_window_px) else {
@@ -207,7 +232,9 @@ pub fn find_box(frame: &GrayFrame, opts: &BoxOptions) -> Result<Option<BoxFound>
     let outer_r = refine_face(rows, w, gr, hw, true, |r, c| g(c, r));
     let outer_t = refine_face(cols.clone(), h, ft, hw, false, g);
     let outer_b = refine_face(cols, h, gb, hw, true, g);
-    let pair = |inner: (Option<f64>, Option<f64>), outer: (Option<f64>, Option<f64>)| -> Option<(f64, f64, f64)> {
+    let pair = |inner: (Option<f64>, Option<f64>),
+                outer: (Option<f64>, Option<f64>)|
+     -> Option<(f64, f64, f64)> {
         // centre from the outer faces (walls of equal thickness), faces from
         // the inner ones; a face hidden by beads is the outer face moved by
         // the other wall's thickness
