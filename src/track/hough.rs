@@ -584,6 +584,27 @@ pub fn detect_circles(frame: &GrayFrame, opts: &HoughOptions) -> Result<Vec<Dete
     Ok(found)
 }
 
+/// Indices of the detections [`dedup`] keeps, strongest first.
+fn dedup_indices(v: &[Detection], min_dist: f64) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..v.len()).collect();
+    order.sort_by(|&a, &b| {
+        v[b].score
+            .total_cmp(&v[a].score)
+            .then(v[a].y_px.total_cmp(&v[b].y_px))
+            .then(v[a].x_px.total_cmp(&v[b].x_px))
+    });
+    let mut out: Vec<usize> = Vec::new();
+    for i in order {
+        if out
+            .iter()
+            .all(|&k| dist2(&v[k], &v[i]) >= min_dist * min_dist)
+        {
+            out.push(i);
+        }
+    }
+    out
+}
+
 fn dedup(mut v: Vec<Detection>, min_dist: f64) -> Vec<Detection> {
     // strongest first; ties by position so the result does not depend on input order
     v.sort_by(|a, b| {
@@ -622,6 +643,7 @@ fn refine_all(frame: &GrayFrame, coarse: &[Detection], opts: &HoughOptions) -> V
             .filter(|&(j, o)| j != i && near(o, d))
             .map(|(_, o)| (o.x_px, o.y_px, o.r_px))
             .collect();
+        let alone = all.is_empty();
         let fit = refine_disc(frame, d, &all, opts).or_else(|| {
             let strong: Vec<(f64, f64, f64)> = coarse
                 .iter()
@@ -634,21 +656,29 @@ fn refine_all(frame: &GrayFrame, coarse: &[Detection], opts: &HoughOptions) -> V
                 .flatten()
         });
         if let Some(f) = fit {
-            pass1.push(f);
+            pass1.push((f, alone));
         }
     }
-    let pass1 = dedup(
-        pass1,
+    // dedup keeps the stronger of close pairs; remember who fitted unmasked
+    let dets: Vec<Detection> = pass1.iter().map(|p| p.0).collect();
+    let kept = dedup_indices(
+        &dets,
         opts.min_distance_px.unwrap_or(0.75 * opts.radius_min_px),
     );
+    let pass1: Vec<(Detection, bool)> = kept.into_iter().map(|i| pass1[i]).collect();
     let mut out = Vec::with_capacity(pass1.len());
-    for (i, d) in pass1.iter().enumerate() {
+    for (i, (d, alone)) in pass1.iter().enumerate() {
         let neigh: Vec<(f64, f64, f64)> = pass1
             .iter()
             .enumerate()
-            .filter(|&(j, o)| j != i && near(o, d))
-            .map(|(_, o)| (o.x_px, o.y_px, o.r_px))
+            .filter(|&(j, o)| j != i && near(&o.0, d))
+            .map(|(_, o)| (o.0.x_px, o.0.y_px, o.0.r_px))
             .collect();
+        if *alone && neigh.is_empty() {
+            // fitted with no mask and still alone: a refit would repeat it
+            out.push(*d);
+            continue;
+        }
         // a refit that fails keeps the pass-1 result
         out.push(refine_disc(frame, d, &neigh, opts).unwrap_or(*d));
     }
