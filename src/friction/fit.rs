@@ -186,8 +186,8 @@ where
     if jacobian(&model, &p, scale, &mut jac, &mut work, &mut work2) && n > np {
         let s2 = rss / (n - np) as f64;
         let mut js = jac.clone();
-        for j in 0..np {
-            js.column_mut(j).scale_mut(scale[j]);
+        for (j, &sc) in scale.iter().enumerate() {
+            js.column_mut(j).scale_mut(sc);
         }
         if let Some(inv) = (js.transpose() * &js).try_inverse() {
             for j in 0..np {

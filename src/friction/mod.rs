@@ -51,6 +51,8 @@
 //! AIC = n ln(RSS / n) + 2 p        BIC = n ln(RSS / n) + p ln n
 //! ```
 //!
+//! (with n the effective sample size, see below).
+//!
 //! `best_model` is the one with the lowest BIC (the stricter penalty: the
 //! extra parameter of `coulomb+viscous` must pay for itself). RSS is floored
 //! at n (1e-9 Delta0)^2, rounding level, so that noise-free data do not pick
@@ -58,10 +60,30 @@
 //!
 //! `valid_until_s`: the residual of the best model, RMS over a sliding window
 //! of one period (steps of a quarter period from the release), is compared
-//! with 3 s_0 where s_0 is the larger of the noise of x (from fourth
-//! differences) and the residual RMS over the first 1.5 periods, where
-//! Eq. 19 is sampled. The start of the first window above it is
-//! `valid_until_s`; the end of the record when none is.
+//! with the larger of 3 noise sd (noise from fourth differences) and 30 % of
+//! the RMS displacement from the equilibrium in the same window. The start of
+//! the first window above it is `valid_until_s`; the end of the record when
+//! none is. Beyond the noise floor the test is relative because a simulated
+//! or filmed record has no white noise to compare with: the model stops
+//! describing the data when its error is a sizeable part of the motion, as
+//! when the Coulomb model has stopped and small oscillations persist.
+//!
+//! **Fit range.** The models are fitted from the start of the record to one
+//! period after the end of the decay phase: the last turning point before the
+//! first half period whose amplitude loss falls below 10 % of the median loss
+//! of the first three (the whole record when there is none, as for any
+//! exponential or Coulomb decay that stops). Seed 000's model describes the
+//! collect-and-collide decay, not the small oscillations that persist after
+//! it; fitting those would let the tail choose the model. `fit_until_s`
+//! reports the range, and `valid_until_s` and the plot's residual cover the
+//! whole record.
+//!
+//! **Correlated residuals.** AIC and BIC assume independent residuals; a
+//! misfit (not noise) is smooth and correlated. n in the formulas' first
+//! term and in ln n is therefore the effective number n_eff = n / tau, with
+//! tau = 1 + 2 sum rho_k the integrated autocorrelation time of the residual
+//! of `coulomb+viscous` (summed while rho_k > 0.05). For white noise tau = 1
+//! and the formulas are the textbook ones. `n_effective` reports it.
 //!
 //! A record whose amplitude does not decay beyond the noise (or by less than
 //! 0.1 % of Delta0), or whose best model's damping is not significant
@@ -193,6 +215,11 @@ pub struct FrictionFit {
     pub period_s: f64,
     /// Spring constant used (N/m).
     pub k_n_m: f64,
+    /// The models are fitted to the samples up to this time (s): the end of
+    /// the decay phase plus a period, or the end of the record.
+    pub fit_until_s: f64,
+    /// Effective number of independent residuals used in AIC and BIC.
+    pub n_effective: f64,
     /// All turning points, the release first.
     pub turning_points: Vec<TurningPoint>,
 }
@@ -289,7 +316,7 @@ fn check_inputs(t_s: &[f64], x_m: &[f64], opts: &FrictionOptions) -> Result<()> 
     if t_s.len() != x_m.len() {
         return Err(Error::invalid("time and displacement differ in length"));
     }
-    if let Some(i) = (1..t_s.len()).find(|&i| !(t_s[i] > t_s[i - 1])) {
+    if let Some(i) = (1..t_s.len()).find(|&i| t_s[i] <= t_s[i - 1] || t_s[i].is_nan()) {
         return Err(Error::invalid(format!(
             "time is not strictly increasing at sample {i} ({} s after {} s)",
             t_s[i],
@@ -381,7 +408,17 @@ pub fn fit_friction(t_s: &[f64], x_m: &[f64], opts: &FrictionOptions) -> Result<
     }
 
     let k = opts.k_n_m;
-    let models = fit_models(t_s, x_m, pts, offset, delta0, k, &opts.lm)?;
+    let fit_until_s = decay_end_s(&amps, pts, pk.period_s, t_s[t_s.len() - 1]);
+    let n_fit = t_s.partition_point(|&t| t <= fit_until_s);
+    let (models, n_eff) = fit_models(
+        &t_s[..n_fit],
+        &x_m[..n_fit],
+        pts,
+        offset,
+        delta0,
+        k,
+        &opts.lm,
+    )?;
     let best = models
         .iter()
         .min_by(|a, b| a.bic.total_cmp(&b.bic))
@@ -406,6 +443,8 @@ pub fn fit_friction(t_s: &[f64], x_m: &[f64], opts: &FrictionOptions) -> Result<
         noise_m: pk.noise_m,
         period_s: pk.period_s,
         k_n_m: k,
+        fit_until_s: t_s[n_fit - 1],
+        n_effective: n_eff,
         turning_points: pk.turning_points.clone(),
         per_peak: pk.per_peak,
     })
@@ -520,7 +559,7 @@ fn fit_models(
     delta0: f64,
     k: f64,
     lm: &LmOptions,
-) -> Result<Vec<ModelFit>> {
+) -> Result<(Vec<ModelFit>, f64)> {
     // Starting values from the turning points.
     let ns: Vec<f64> = (0..pts.len()).map(|n| n as f64).collect();
     let ts: Vec<f64> = pts.iter().map(|p| p.t_s).collect();
@@ -609,6 +648,16 @@ fn fit_models(
         })
         .min_by(|a, b| a.1.rss.total_cmp(&b.1.rss));
     let n = x_m.len() as f64;
+    // Effective sample size from the residual of the richest model that converged.
+    let n_eff = match both.as_ref().or(coulomb.as_ref()).or(viscous.as_ref()) {
+        Some((kind, r)) => {
+            let mut f = vec![0.0; x_m.len()];
+            eval_decay(&kind.unpack(&r.params), t_s, &mut f);
+            let res: Vec<f64> = x_m.iter().zip(&f).map(|(a, b)| a - b).collect();
+            n / integrated_autocorrelation(&res)
+        }
+        None => n,
+    };
     let mut out = Vec::new();
     for (kind, r) in [coulomb, viscous, both].into_iter().flatten() {
         let d = kind.unpack(&r.params);
@@ -637,14 +686,14 @@ fn fit_models(
         // Residuals below 1e-9 Delta0 RMS are rounding: floor them so that exact
         // synthetic data compare models by their parameter counts alone.
         let rss = r.rss.max(n * (1e-9 * delta0).powi(2)).max(1e-300);
-        let ll = n * (rss / n).ln();
+        let ll = n_eff * (rss / n).ln();
         out.push(ModelFit {
             name: kind.name().to_string(),
             params,
             stderr,
             rms_m: (r.rss / n).sqrt(),
             aic: ll + 2.0 * p,
-            bic: ll + p * n.ln(),
+            bic: ll + p * n_eff.ln(),
             stop_reason: r.reason,
             iterations: r.iterations,
             decay: d,
@@ -655,19 +704,60 @@ fn fit_models(
             "no model could be fitted: the starting values are invalid",
         ));
     }
-    Ok(out)
+    Ok((out, n_eff))
 }
 
-/// Start of the first one-period window whose residual RMS exceeds 3 s_0 (see module docs).
+/// Integrated autocorrelation time tau = 1 + 2 sum_k rho_k of a residual,
+/// summed while rho_k > 0.05 (initial positive sequence): 1 for white noise,
+/// about the correlation length in samples for a smooth misfit.
+fn integrated_autocorrelation(r: &[f64]) -> f64 {
+    let n = r.len();
+    let mean = r.iter().sum::<f64>() / n as f64;
+    let c0: f64 = r.iter().map(|v| (v - mean).powi(2)).sum();
+    if c0 <= 0.0 {
+        return 1.0;
+    }
+    let mut tau = 1.0;
+    for k in 1..n / 4 {
+        let ck: f64 = (0..n - k).map(|i| (r[i] - mean) * (r[i + k] - mean)).sum();
+        let rho = ck / c0;
+        if rho < 0.05 {
+            break;
+        }
+        tau += 2.0 * rho;
+    }
+    tau.max(1.0)
+}
+
+/// End of the decay phase (s): one period after the last turning point
+/// before the first half period whose amplitude loss is below 10 % of the
+/// median loss of the first three; the end of the record when there is none.
+fn decay_end_s(amps: &[f64], pts: &[TurningPoint], period_s: f64, t_end_s: f64) -> f64 {
+    let drops: Vec<f64> = amps.windows(2).map(|w| w[0] - w[1]).collect();
+    if drops.len() < 4 {
+        return t_end_s;
+    }
+    let mut first: Vec<f64> = drops[..3].to_vec();
+    let reference = median(&mut first);
+    match (1..drops.len()).find(|&i| drops[i] < 0.1 * reference) {
+        // drops[i] is the loss from turning point i to i + 1.
+        Some(i) => (pts[i].t_s + period_s).min(t_end_s),
+        None => t_end_s,
+    }
+}
+
+/// Start of the first one-period window whose residual RMS exceeds the larger
+/// of 3 noise sd and 30 % of the RMS displacement there (see module docs).
 fn valid_until(t_s: &[f64], x_m: &[f64], model: &DecayParams, noise_m: f64) -> f64 {
     let mut f = vec![0.0; t_s.len()];
     eval_decay(model, t_s, &mut f);
-    let r2: Vec<f64> = x_m.iter().zip(&f).map(|(a, b)| (a - b) * (a - b)).collect();
-    let mut cum = vec![0.0; r2.len() + 1];
-    for i in 0..r2.len() {
-        cum[i + 1] = cum[i] + r2[i];
+    let mut cum_r = vec![0.0; t_s.len() + 1];
+    let mut cum_x = vec![0.0; t_s.len() + 1];
+    for i in 0..t_s.len() {
+        cum_r[i + 1] = cum_r[i] + (x_m[i] - f[i]).powi(2);
+        cum_x[i + 1] = cum_x[i] + (x_m[i] - model.offset_m).powi(2);
     }
-    let rms = |a: f64, b: f64| {
+    let rms = |cum: &[f64], a: f64, b: f64| {
         let i = t_s.partition_point(|&t| t < a);
         let j = t_s.partition_point(|&t| t < b);
         (j > i).then(|| ((cum[j] - cum[i]) / (j - i) as f64).sqrt())
@@ -675,12 +765,11 @@ fn valid_until(t_s: &[f64], x_m: &[f64], model: &DecayParams, noise_m: f64) -> f
     let period = 2.0 * PI / model.omega_rad_s;
     let t0 = model.t_release_s.max(t_s[0]);
     let t_end = t_s[t_s.len() - 1];
-    let early = rms(t0, t0 + 1.5 * period).unwrap_or(0.0);
-    let threshold = 3.0 * noise_m.max(early).max(1e-12 * model.delta0_m.abs());
+    let floor = (3.0 * noise_m).max(1e-9 * model.delta0_m.abs());
     let mut a = t0;
     while a + period <= t_end {
-        if let Some(v) = rms(a, a + period) {
-            if v > threshold {
+        if let (Some(r), Some(x)) = (rms(&cum_r, a, a + period), rms(&cum_x, a, a + period)) {
+            if r > floor.max(0.3 * x) {
                 return a;
             }
         }
