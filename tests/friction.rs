@@ -76,6 +76,14 @@ fn eq19_recovers_coulomb_friction_across_frame_rates_and_noise() {
                         tt.0
                     );
                 }
+                // Every extremum found, none spurious, over the whole record.
+                let h = 0.125 * 2.0 * std::f64::consts::PI / truth.omega_rad_s;
+                let inside = true_tp.iter().filter(|p| p.0 < 4.0 - h).count();
+                let found = pk.turning_points.len();
+                assert!(
+                    found == inside || found == inside + 1,
+                    "fps {fps} noise {nz}: {found} turning points, {inside} true"
+                );
                 let at3 = pk.per_peak.iter().find(|p| p.n == 3).unwrap();
                 let err = at3.mu_m_tot_n / (K * truth.friction_m) - 1.0;
                 worst = worst.max(err.abs());
@@ -270,4 +278,27 @@ fn mass_gives_the_deceleration() {
     let fit = fit_friction(&t, &x, &opts).unwrap();
     let mu = fit.mu_m_s2.unwrap();
     assert!((mu - K * truth.friction_m / 0.5835).abs() < 1e-6 * mu);
+}
+
+#[test]
+fn release_at_the_first_sample_and_a_long_rest_before_it() {
+    let mut rng = ChaCha8Rng::seed_from_u64(8);
+    for t_release in [0.0, 1.7] {
+        let mut truth = random_coulomb(&mut rng);
+        truth.t_release_s = t_release;
+        let (t, x) = record(&truth, 500.0, 6.0, 0.001 * DELTA0, &mut rng);
+        let pk = analyse_peaks(&t, &x, &FrictionOptions::new(K)).unwrap();
+        assert!(
+            (pk.t_release_s - t_release).abs() < 0.01,
+            "release {} vs {t_release}",
+            pk.t_release_s
+        );
+        assert!(
+            (pk.delta0_m - DELTA0).abs() < 5e-4,
+            "Delta0 {}",
+            pk.delta0_m
+        );
+        let at3 = pk.per_peak.iter().find(|p| p.n == 3).unwrap();
+        assert!((at3.mu_m_tot_n / (K * truth.friction_m) - 1.0).abs() < 0.02);
+    }
 }

@@ -777,3 +777,57 @@ fn valid_until(t_s: &[f64], x_m: &[f64], model: &DecayParams, noise_m: f64) -> f
     }
     t_end
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, Normal};
+
+    #[test]
+    fn autocorrelation_time_is_one_for_white_noise_and_long_for_a_smooth_misfit() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let nd = Normal::new(0.0, 1.0).unwrap();
+        let white: Vec<f64> = (0..5000).map(|_| nd.sample(&mut rng)).collect();
+        let tau = integrated_autocorrelation(&white);
+        assert!((1.0..1.2).contains(&tau), "white noise tau {tau}");
+        // A sine of period 200 samples: correlated over ~a quarter period.
+        let smooth: Vec<f64> = (0..5000)
+            .map(|i| (i as f64 * 2.0 * PI / 200.0).sin())
+            .collect();
+        let tau = integrated_autocorrelation(&smooth);
+        assert!(tau > 30.0, "smooth tau {tau}");
+    }
+
+    #[test]
+    fn decay_phase_ends_where_the_losses_stop() {
+        let pts: Vec<TurningPoint> = (0..10)
+            .map(|n| TurningPoint {
+                t_s: 0.5 * n as f64,
+                x_m: 0.0,
+                is_max: n % 2 == 0,
+            })
+            .collect();
+        // Linear losses of 10 mm, then a persistent 5 mm oscillation from n = 6.
+        let amps = [
+            0.1, 0.09, 0.08, 0.07, 0.06, 0.05, 0.005, 0.005, 0.0049, 0.0049,
+        ];
+        let end = decay_end_s(&amps, &pts, 1.0, 100.0);
+        // The loss 0.05 -> 0.005 is still large; 0.005 -> 0.005 is not: last decaying point n = 6.
+        assert!((end - (pts[6].t_s + 1.0)).abs() < 1e-12, "{end}");
+        // A steady linear decay never ends early.
+        let lin: Vec<f64> = (0..10).map(|n| 0.1 - 0.009 * n as f64).collect();
+        assert_eq!(decay_end_s(&lin, &pts, 1.0, 100.0), 100.0);
+    }
+
+    #[test]
+    fn noise_estimate_from_fourth_differences() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(10);
+        let nd = Normal::new(0.0, 1e-4).unwrap();
+        let x: Vec<f64> = (0..20000)
+            .map(|i| 0.1 * (i as f64 * 2.0 * PI / 900.0).cos() + nd.sample(&mut rng))
+            .collect();
+        let s = turning::estimate_noise_m(&x);
+        assert!((s / 1e-4 - 1.0).abs() < 0.05, "{s}");
+    }
+}
