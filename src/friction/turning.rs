@@ -342,20 +342,22 @@ fn local_omegas(pts: &[TurningPoint], w0: f64) -> Vec<f64> {
 }
 
 /// Least-squares piecewise-cosine fit at a fixed t_n: (rss, x_n).
+///
+/// At the edge of the record (a release at the first sample, or a record that
+/// ends at a turning point) only one side has data; its curvature then has
+/// nothing to be checked against, so that side also gets a (cos - 1)^2 term
+/// (~ t^4), which keeps x_n unbiased when the local frequency differs from w.
 fn piecewise_fit(t: &[f64], x: &[f64], tn: f64, w: f64) -> Option<(f64, f64)> {
     let n_before = t.iter().filter(|&&ti| ti < tn).count();
     let n_after = t.len() - n_before;
     let use_b = n_before >= 3;
     let use_a = n_after >= 3;
-    let ncol = 1 + use_b as usize + use_a as usize;
+    let one_sided = use_b != use_a;
+    let ncol = 1 + use_b as usize + use_a as usize + one_sided as usize;
     if t.len() < ncol + 2 {
         return None;
     }
-    let mut ata = DMatrix::<f64>::zeros(ncol, ncol);
-    let mut atb = DVector::<f64>::zeros(ncol);
-    let mut row = [0.0f64; 3];
-    let xm = x.iter().sum::<f64>() / x.len() as f64;
-    for (&ti, &xi) in t.iter().zip(x) {
+    let basis = |ti: f64, row: &mut [f64; 4]| {
         let c = (w * (ti - tn)).cos() - 1.0;
         row[0] = 1.0;
         let mut k = 1;
@@ -365,7 +367,18 @@ fn piecewise_fit(t: &[f64], x: &[f64], tn: f64, w: f64) -> Option<(f64, f64)> {
         }
         if use_a {
             row[k] = if ti >= tn { c } else { 0.0 };
+            k += 1;
         }
+        if one_sided {
+            row[k] = c * c;
+        }
+    };
+    let mut ata = DMatrix::<f64>::zeros(ncol, ncol);
+    let mut atb = DVector::<f64>::zeros(ncol);
+    let mut row = [0.0f64; 4];
+    let xm = x.iter().sum::<f64>() / x.len() as f64;
+    for (&ti, &xi) in t.iter().zip(x) {
+        basis(ti, &mut row);
         let y = xi - xm;
         for a in 0..ncol {
             atb[a] += row[a] * y;
@@ -374,22 +387,12 @@ fn piecewise_fit(t: &[f64], x: &[f64], tn: f64, w: f64) -> Option<(f64, f64)> {
             }
         }
     }
-    let sol = ata.clone().cholesky()?.solve(&atb);
-    // rss = sum y^2 - b^T A^-1 b, computed directly for accuracy.
+    let sol = ata.cholesky()?.solve(&atb);
+    // The RSS directly from the residuals, for accuracy near exact fits.
     let mut rss = 0.0;
     for (&ti, &xi) in t.iter().zip(x) {
-        let c = (w * (ti - tn)).cos() - 1.0;
-        let mut f = sol[0];
-        let mut k = 1;
-        if use_b {
-            if ti < tn {
-                f += sol[k] * c;
-            }
-            k += 1;
-        }
-        if use_a && ti >= tn {
-            f += sol[k] * c;
-        }
+        basis(ti, &mut row);
+        let f: f64 = (0..ncol).map(|a| row[a] * sol[a]).sum();
         rss += (xi - xm - f).powi(2);
     }
     Some((rss, xm + sol[0]))
