@@ -158,7 +158,9 @@ pub struct PeakFriction {
     pub t_s: f64,
     /// Displacement at the turning point, in the data's frame (m).
     pub x_m: f64,
-    /// k (Delta0 - |x_n - offset|) / (2 n) (N).
+    /// k (Delta0 - |x_n - offset|) / (2 n) (N). At a Coulomb stop reached
+    /// from an amplitude below 2 F / k the mass ends on the same side, and
+    /// this is smaller than F: Eq. 19 assumes |x_n| = Delta0 - 2 n F / k.
     pub mu_m_tot_n: f64,
 }
 
