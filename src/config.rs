@@ -78,6 +78,10 @@ pub struct SpringConfig {
     /// Spring constant (N/m).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub k_n_m: Option<f64>,
+    /// Linear dashpot on the box, c in F = -c v (N s/m): air drag, spring
+    /// losses (the `viscous-damping` extension). 0 by default.
+    #[serde(default)]
+    pub damping_n_s_m: f64,
 }
 
 /// Prescribed sinusoidal motion of the enclosure.
@@ -126,6 +130,22 @@ pub struct RestitutionConfig {
     /// depend on it.
     #[serde(default = "default_collapse_speed")]
     pub elastic_below_m_s: f64,
+    /// Velocity-dependent restitution (viscoelastic spheres, leading order
+    /// in the impact speed w): when set, e_pp and e_pw are the values at
+    /// this impact speed, and e(w) = 1 - (1 - e) (w / v_ref)^(1/5) (m/s).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub viscoelastic_v_ref_m_s: Option<f64>,
+    /// Tangential restitution beta in [-1, 1] (rough spheres with rotation,
+    /// the event-driven way of adding friction; the `particle-friction`
+    /// extension): the contact points' tangential relative velocity becomes
+    /// -beta times itself in bead-bead and bead-end-wall collisions.
+    /// -1 (default): smooth, frictionless; +1: perfectly rough. Side walls stay smooth.
+    #[serde(default = "default_beta")]
+    pub tangential: f64,
+}
+
+fn default_beta() -> f64 {
+    -1.0
 }
 
 fn default_collapse_speed() -> f64 {
@@ -255,6 +275,7 @@ fn bannerman2011() -> Experiment {
         spring: SpringConfig {
             unloaded_hz: Some(1.23),
             k_n_m: None,
+            damping_n_s_m: 0.0,
         },
         drive: None,
         particles: ParticleConfig {
@@ -266,6 +287,8 @@ fn bannerman2011() -> Experiment {
             e_pp: 0.75,
             e_pw: 0.76,
             elastic_below_m_s: default_collapse_speed(),
+            viscoelastic_v_ref_m_s: None,
+            tangential: default_beta(),
         },
         gravity_m_s2: [0.0; 3],
         initial: InitialConfig {
@@ -310,6 +333,8 @@ fn sack2013() -> Experiment {
             e_pp: 0.75,
             e_pw: 0.76,
             elastic_below_m_s: default_collapse_speed(),
+            viscoelastic_v_ref_m_s: None,
+            tangential: default_beta(),
         },
         gravity_m_s2: [0.0; 3],
         initial: InitialConfig {
@@ -338,9 +363,12 @@ pub struct Overrides {
     pub particle_mass_kg: Option<f64>,
     pub unloaded_hz: Option<f64>,
     pub spring_k_n_m: Option<f64>,
+    pub spring_damping_n_s_m: Option<f64>,
     pub e_pp: Option<f64>,
     pub e_pw: Option<f64>,
     pub elastic_below_m_s: Option<f64>,
+    pub viscoelastic_v_ref_m_s: Option<f64>,
+    pub tangential_restitution: Option<f64>,
     pub amplitude_m: Option<f64>,
     pub gravity_m_s2: Option<[f64; 3]>,
     pub duration_s: Option<f64>,
@@ -413,9 +441,14 @@ impl Experiment {
             self.spring.k_n_m = Some(k);
             self.spring.unloaded_hz = None;
         }
+        set!(self.spring.damping_n_s_m, o.spring_damping_n_s_m);
         set!(self.restitution.e_pp, o.e_pp);
         set!(self.restitution.e_pw, o.e_pw);
         set!(self.restitution.elastic_below_m_s, o.elastic_below_m_s);
+        set!(self.restitution.tangential, o.tangential_restitution);
+        if o.viscoelastic_v_ref_m_s.is_some() {
+            self.restitution.viscoelastic_v_ref_m_s = o.viscoelastic_v_ref_m_s;
+        }
         set!(self.gravity_m_s2, o.gravity_m_s2);
         set!(self.run.duration_s, o.duration_s);
         set!(self.run.sample_hz, o.sample_hz);
@@ -519,6 +552,15 @@ impl Experiment {
                 format!("must be a non-negative number, got {}", r.elastic_below_m_s),
             ));
         }
+        if !(-1.0..=1.0).contains(&r.tangential) {
+            return Err(Error::param(
+                "restitution.tangential",
+                format!("must lie in [-1, 1], got {}", r.tangential),
+            ));
+        }
+        if let Some(v) = r.viscoelastic_v_ref_m_s {
+            positive("restitution.viscoelastic_v_ref_m_s", v)?;
+        }
         if self.gravity_m_s2.iter().any(|g| !g.is_finite()) {
             return Err(Error::param("gravity_m_s2", "must be three finite numbers"));
         }
@@ -569,6 +611,14 @@ impl Experiment {
                     }
                     (Some(k), None) => positive("spring.k_n_m", k)?,
                     (None, Some(f)) => positive("spring.unloaded_hz", f)?,
+                }
+                let c = self.spring.damping_n_s_m;
+                let critical = 2.0 * (self.spring_k_n_m() * self.container.mass_kg).sqrt();
+                if !(c.is_finite() && c >= 0.0 && c < critical) {
+                    return Err(Error::param(
+                        "spring.damping_n_s_m",
+                        format!("must lie in [0, {critical:.4}) (below critical damping), got {c}"),
+                    ));
                 }
                 if !self.initial.amplitude_m.is_finite() {
                     return Err(Error::param(

@@ -80,6 +80,8 @@ pub struct EnergyRow {
     pub loss_pp_j: f64,
     pub loss_end_walls_j: f64,
     pub loss_side_walls_j: f64,
+    /// Energy taken by the spring's dashpot (`spring.damping_n_s_m`).
+    pub loss_dashpot_j: f64,
 }
 
 /// One bead at one sample of `particles.csv`.
@@ -134,7 +136,7 @@ pub struct SimRun {
     pub particles: Vec<ParticleRow>,
     /// Total momentum along x of box and beads at each sample (kg m/s).
     pub momentum_x: Vec<f64>,
-    /// Spring impulse -k \int x dt plus gravity impulse, from 0 to each sample (N s).
+    /// Spring and dashpot impulse plus gravity impulse, from 0 to each sample (N s).
     pub external_impulse_x: Vec<f64>,
     pub shaker: Option<ShakerRecord>,
     pub summary: Summary,
@@ -169,6 +171,7 @@ pub fn simulate(exp: &Experiment, opts: &SimOptions) -> Result<SimRun> {
             BoxMotion::spring(
                 b.mass_kg,
                 exp.spring_k_n_m(),
+                exp.spring.damping_n_s_m,
                 exp.gravity_m_s2[0],
                 exp.initial.amplitude_m,
             ),
@@ -183,6 +186,8 @@ pub fn simulate(exp: &Experiment, opts: &SimOptions) -> Result<SimRun> {
         e_pp: exp.restitution.e_pp,
         e_pw: exp.restitution.e_pw,
         elastic_below_m_s: exp.restitution.elastic_below_m_s,
+        viscoelastic_v_ref_m_s: exp.restitution.viscoelastic_v_ref_m_s,
+        beta: exp.restitution.tangential,
         gravity_m_s2: exp.gravity_m_s2,
     };
     let fs = exp.run.sample_hz;
@@ -391,6 +396,7 @@ impl Recorder {
         let p = e.params();
         let m = p.bead_mass_kg;
         let g = p.gravity_m_s2;
+        let inertia = engine::INERTIA_Q * m * (0.5 * p.diameter_m).powi(2);
         let bs = e.motion.at(t);
         let n = e.n();
         let (mut sx, mut sv, mut ke, mut pe_g, mut px) = (0.0, 0.0, 0.0, 0.0, 0.0);
@@ -399,7 +405,10 @@ impl Recorder {
             sx += s.r_m[0];
             sv += s.v_m_s[0];
             px += m * s.v_m_s[0];
-            ke += 0.5 * m * (s.v_m_s[0].powi(2) + s.v_m_s[1].powi(2) + s.v_m_s[2].powi(2));
+            ke += 0.5 * m * (s.v_m_s[0].powi(2) + s.v_m_s[1].powi(2) + s.v_m_s[2].powi(2))
+                + 0.5
+                    * inertia
+                    * (s.w_rad_s[0].powi(2) + s.w_rad_s[1].powi(2) + s.w_rad_s[2].powi(2));
             pe_g -= m * (g[0] * s.r_m[0] + g[1] * s.r_m[1] + g[2] * s.r_m[2]);
             if self.record_particles {
                 self.particles.push(ParticleRow {
@@ -436,11 +445,12 @@ impl Recorder {
             loss_pp_j: l.pp_j,
             loss_end_walls_j: l.end_walls_j,
             loss_side_walls_j: l.side_walls_j,
+            loss_dashpot_j: e.motion.dashpot_loss(t),
         });
         self.momentum_x.push(px + big_m * bs.v_m_s);
         let m_tot = big_m + m * n as f64;
         self.external_impulse_x
-            .push(e.motion.spring_impulse(t) + m_tot * g[0] * t);
+            .push(e.motion.external_impulse(t) + m_tot * g[0] * t);
     }
 
     fn finish(self, e: &Engine, wall_s: f64, shaker: Option<ShakerRecord>) -> SimRun {
