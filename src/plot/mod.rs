@@ -99,13 +99,15 @@ use image::ImageEncoder;
 
 pub mod sim;
 
+/// One line of a [`LineChart`]: (name, colour index, points).
+pub type Series = (String, usize, Vec<(f64, f64)>);
+
 /// A plain x-y line chart: several named series on shared axes.
 pub struct LineChart {
     pub title: String,
     pub x_label: String,
     pub y_label: String,
-    /// (name, colour index, points)
-    pub series: Vec<(String, usize, Vec<(f64, f64)>)>,
+    pub series: Vec<Series>,
     /// Draw points as well as lines.
     pub markers: bool,
 }

@@ -6,6 +6,9 @@ use crate::sim::SimRun;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
+/// A named column of rows, as a function.
+type Column<R> = (&'static str, fn(&R) -> f64);
+
 /// Two panels: displacement (mm) and energy (J) against time.
 pub struct RunFigure<'a> {
     pub run: &'a SimRun,
@@ -33,7 +36,7 @@ impl Figure for RunFigure<'_> {
             .y_desc("x (mm)")
             .draw()
             .map_err(de)?;
-        let series: [(&str, fn(&crate::sim::TrajectoryRow) -> f64); 2] = [
+        let series: [Column<crate::sim::TrajectoryRow>; 2] = [
             ("box", |r| r.box_x_m * 1e3),
             ("granulate centre of mass", |r| r.granulate_x_m * 1e3),
         ];
@@ -72,7 +75,7 @@ impl Figure for RunFigure<'_> {
             .y_desc("energy (J)")
             .draw()
             .map_err(de)?;
-        let series: [(&str, fn(&crate::sim::EnergyRow) -> f64); 4] = [
+        let series: [Column<crate::sim::EnergyRow>; 4] = [
             ("total energy", |r| r.total_j),
             ("lost: bead-bead", |r| r.loss_pp_j),
             ("lost: end walls", |r| r.loss_end_walls_j),

@@ -305,7 +305,7 @@ impl Engine {
         let t_heap = heap_ev.map(|e| e.t).unwrap_or(f64::INFINITY);
         let (i_end, t_end) = self.end_t.min();
         let t = t_heap.min(t_end);
-        if !(t <= t_limit) {
+        if t.is_nan() || t > t_limit {
             return false;
         }
         self.t_s = t;
@@ -363,9 +363,9 @@ impl Engine {
             let e = self.restitution(self.p.e_pp, w);
             // Equal masses: each bead's normal velocity changes by (1+e) w / 2.
             let dv = 0.5 * (1.0 + e) * w;
-            for a in 0..3 {
-                self.beads[i].v[a] -= dv * n[a];
-                self.beads[j].v[a] += dv * n[a];
+            for (a, na) in n.iter().enumerate() {
+                self.beads[i].v[a] -= dv * na;
+                self.beads[j].v[a] += dv * na;
             }
             self.losses.pp_j += 0.25 * self.p.bead_mass_kg * (1.0 - e * e) * w * w;
             if self.p.beta > -1.0 {

@@ -544,8 +544,8 @@ fn overlap(states: &[engine::BeadState], box_x_m: f64, p: &Params) -> f64 {
     let mut worst: f64 = 0.0;
     for (i, s) in states.iter().enumerate() {
         let rel = [s.r_m[0] - box_x_m, s.r_m[1], s.r_m[2]];
-        for a in 0..3 {
-            worst = worst.max(rel[a].abs() - (p.half_m[a] - r));
+        for (x, h) in rel.iter().zip(p.half_m) {
+            worst = worst.max(x.abs() - (h - r));
         }
         for q in &states[i + 1..] {
             let d2 = (0..3).map(|a| (s.r_m[a] - q.r_m[a]).powi(2)).sum::<f64>();

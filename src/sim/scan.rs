@@ -89,7 +89,9 @@ pub fn scan_box_length(
     let bar = opts
         .progress
         .then(|| crate::progress::bar(jobs.len() as u64, "scan"));
-    let runs: Vec<Result<(usize, Option<f64>, Option<f64>, u64)>> = jobs
+    // (length index, t95, t90, events) of each run.
+    type Run = (usize, Option<f64>, Option<f64>, u64);
+    let runs: Vec<Result<Run>> = jobs
         .par_iter()
         .map(|&(i, k)| {
             let mut e = exp.clone();
