@@ -159,17 +159,7 @@ pub struct ExperimentArgs {
 }
 
 fn parse_vec3(s: &str) -> Result<[f64; 3], String> {
-    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
-    if parts.len() != 3 {
-        return Err(format!("expected three numbers X,Y,Z, got `{s}`"));
-    }
-    let mut v = [0.0; 3];
-    for (i, p) in parts.iter().enumerate() {
-        v[i] = p
-            .parse::<f64>()
-            .map_err(|_| format!("expected a number, got `{p}` in `{s}`"))?;
-    }
-    Ok(v)
+    super::parse_numbers(s, ',', "three numbers X,Y,Z")
 }
 
 impl ExperimentArgs {

@@ -10,6 +10,22 @@ pub mod render;
 pub mod simulate;
 pub mod track;
 
+/// Parses exactly `N` numbers separated by `sep` (a flag value such as
+/// `X,Y,Z` or `A:B`); `form` names the expected form in the message.
+pub fn parse_numbers<const N: usize>(s: &str, sep: char, form: &str) -> Result<[f64; N], String> {
+    let parts: Vec<&str> = s.split(sep).map(str::trim).collect();
+    if parts.len() != N {
+        return Err(format!("expected {form}, got `{s}`"));
+    }
+    let mut v = [0.0; N];
+    for (x, p) in v.iter_mut().zip(&parts) {
+        *x = p
+            .parse::<f64>()
+            .map_err(|_| format!("expected {form}: `{p}` is not a number"))?;
+    }
+    Ok(v)
+}
+
 /// Prints `value` as exactly one JSON object on stdout.
 pub fn print_json<T: serde::Serialize>(value: &T) -> anyhow::Result<()> {
     use std::io::Write;

@@ -108,16 +108,8 @@ pub fn run(args: Cmd) -> anyhow::Result<()> {
         s.accel.highpass_hz = Some(v);
     }
     if let Some(spec) = &args.force_tone {
-        let parts: Vec<f64> = spec
-            .split(',')
-            .map(|p| p.trim().parse::<f64>())
-            .collect::<Result<_, _>>()
-            .map_err(|_| {
-                anyhow::anyhow!("--force-tone: expected FREQ_HZ,AMPLITUDE_N, got `{spec}`")
-            })?;
-        if parts.len() != 2 {
-            anyhow::bail!("--force-tone: expected FREQ_HZ,AMPLITUDE_N, got `{spec}`");
-        }
+        let parts: [f64; 2] = super::parse_numbers(spec, ',', "FREQ_HZ,AMPLITUDE_N")
+            .map_err(|e| anyhow::anyhow!("--force-tone: {e}"))?;
         s.force.tone_hz = Some(parts[0]);
         s.force.tone_amplitude = parts[1];
     }

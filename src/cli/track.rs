@@ -77,17 +77,7 @@ pub struct Cmd {
 }
 
 fn parse_range(s: &str) -> Result<(f64, f64), String> {
-    let (a, b) = s
-        .split_once(':')
-        .ok_or_else(|| format!("expected A:B in px, got `{s}`"))?;
-    let a: f64 = a
-        .trim()
-        .parse()
-        .map_err(|_| format!("`{a}` is not a number"))?;
-    let b: f64 = b
-        .trim()
-        .parse()
-        .map_err(|_| format!("`{b}` is not a number"))?;
+    let [a, b] = super::parse_numbers(s, ':', "A:B in px")?;
     if !(a > 0.0 && b >= a) {
         return Err(format!("expected 0 < A <= B, got {a}:{b}"));
     }
@@ -95,17 +85,7 @@ fn parse_range(s: &str) -> Result<(f64, f64), String> {
 }
 
 fn parse_pair(s: &str) -> Result<(f64, f64), String> {
-    let (a, b) = s
-        .split_once(',')
-        .ok_or_else(|| format!("expected X,Y in px, got `{s}`"))?;
-    let a: f64 = a
-        .trim()
-        .parse()
-        .map_err(|_| format!("`{a}` is not a number"))?;
-    let b: f64 = b
-        .trim()
-        .parse()
-        .map_err(|_| format!("`{b}` is not a number"))?;
+    let [a, b] = super::parse_numbers(s, ',', "X,Y in px")?;
     Ok((a, b))
 }
 

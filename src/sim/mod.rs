@@ -221,9 +221,10 @@ pub fn simulate(exp: &Experiment, opts: &SimOptions) -> Result<SimRun> {
         .progress
         .then(|| crate::progress::bar(n_samples as u64, "simulating"));
     let mut out = Recorder::new(exp, opts, n_samples);
-    for k in 0..n_samples {
-        let ts = k as f64 * dt;
-        while next_cp < checkpoints.len() && checkpoints[next_cp] <= ts {
+    // Runs the engine to every checkpoint up to `until`, recording the
+    // cumulative losses and wall work there.
+    let mut run_checkpoints = |engine: &mut Engine, until: f64| {
+        while next_cp < checkpoints.len() && checkpoints[next_cp] <= until {
             while engine.step(checkpoints[next_cp]) {}
             checkpoint_losses.push((
                 checkpoints[next_cp],
@@ -232,6 +233,10 @@ pub fn simulate(exp: &Experiment, opts: &SimOptions) -> Result<SimRun> {
             ));
             next_cp += 1;
         }
+    };
+    for k in 0..n_samples {
+        let ts = k as f64 * dt;
+        run_checkpoints(&mut engine, ts);
         while engine.step(ts) {}
         out.sample(&engine, ts);
         if let Some(bar) = &bar {
@@ -240,15 +245,7 @@ pub fn simulate(exp: &Experiment, opts: &SimOptions) -> Result<SimRun> {
             }
         }
     }
-    while next_cp < checkpoints.len() {
-        while engine.step(checkpoints[next_cp]) {}
-        checkpoint_losses.push((
-            checkpoints[next_cp],
-            engine.losses.total_j(),
-            engine.wall_work_j,
-        ));
-        next_cp += 1;
-    }
+    run_checkpoints(&mut engine, f64::INFINITY);
     if let Some(bar) = bar {
         bar.finish_and_clear();
     }
