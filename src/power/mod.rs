@@ -4,7 +4,7 @@
 //! # Physics
 //!
 //! The enclosure is shaken at the drive frequency f_d. In steady state the mean
-//! power the shaker delivers, P = <f v>, is what the damper dissipates. With
+//! power the shaker delivers, P = `<f v>`, is what the damper dissipates. With
 //! F_k and V_k the complex one-sided amplitudes of force and velocity at the
 //! k-th drive harmonic (V_k = A_k / (j w_k), no time integration),
 //!
