@@ -15,7 +15,7 @@ pub struct ExperimentArgs {
         help_heading = "Experiment"
     )]
     pub config: Option<PathBuf>,
-    /// Built-in preset (bannerman2011).
+    /// Built-in preset: bannerman2011 (free decay, seed 000) or sack2013 (shaker, seed 004).
     #[arg(long, value_name = "NAME", help_heading = "Experiment")]
     pub preset: Option<String>,
     /// Inner box length along x, between the end walls (m).
