@@ -563,9 +563,22 @@ fn drop_opposite_overlaps(mut v: Vec<Detection>) -> Vec<Detection> {
 
 /// Finds circles in a frame. See the module docs for the method.
 pub fn detect_circles(frame: &GrayFrame, opts: &HoughOptions) -> Result<Vec<Detection>> {
+    detect_with(frame, opts, super::refine::refine_all)
+}
+
+/// The slow twin of [`detect_circles`]: the same coarse stage, then the
+/// straightforward reference refinement that the fast one reproduces bit
+/// for bit. For tests and for the benchmark's before/after figures.
+pub fn detect_circles_reference(frame: &GrayFrame, opts: &HoughOptions) -> Result<Vec<Detection>> {
+    detect_with(frame, opts, refine_all_reference)
+}
+
+type RefineFn = fn(&GrayFrame, &[Detection], &HoughOptions) -> Vec<Detection>;
+
+fn detect_with(frame: &GrayFrame, opts: &HoughOptions, refine: RefineFn) -> Result<Vec<Detection>> {
     let (coarse, _em) = coarse_circles(frame, opts)?;
     let found = if opts.refine {
-        refine_all(frame, &coarse, opts)
+        refine(frame, &coarse, opts)
     } else {
         coarse
     };
@@ -585,7 +598,7 @@ pub fn detect_circles(frame: &GrayFrame, opts: &HoughOptions) -> Result<Vec<Dete
 }
 
 /// Indices of the detections [`dedup`] keeps, strongest first.
-fn dedup_indices(v: &[Detection], min_dist: f64) -> Vec<usize> {
+pub(crate) fn dedup_indices(v: &[Detection], min_dist: f64) -> Vec<usize> {
     let mut order: Vec<usize> = (0..v.len()).collect();
     order.sort_by(|&a, &b| {
         v[b].score
@@ -623,6 +636,9 @@ fn dedup(mut v: Vec<Detection>, min_dist: f64) -> Vec<Detection> {
     out
 }
 
+/// The slow, obviously right refinement that [`super::refine::refine_all`]
+/// must reproduce exactly (tests compare them bit for bit).
+///
 /// Refines every coarse circle in two passes. Pass 1: each candidate is
 /// fitted with all other candidates masking their pixels; if that fails, it
 /// is refitted with only the *stronger* candidates (more votes) masking, so
@@ -630,7 +646,11 @@ fn dedup(mut v: Vec<Detection>, min_dist: f64) -> Vec<Detection> {
 /// disc. Candidates whose fit fails are dropped, duplicates merged. Pass 2:
 /// each survivor is refitted from its pass-1 result with all other survivors
 /// masking, so touching discs do not pull each other.
-fn refine_all(frame: &GrayFrame, coarse: &[Detection], opts: &HoughOptions) -> Vec<Detection> {
+pub(crate) fn refine_all_reference(
+    frame: &GrayFrame,
+    coarse: &[Detection],
+    opts: &HoughOptions,
+) -> Vec<Detection> {
     let near = |a: &Detection, b: &Detection| dist2(a, b) < (a.r_px + b.r_px + 6.0).powi(2);
     let stronger = |a: &Detection, b: &Detection, i: usize, j: usize| {
         a.score > b.score || (a.score == b.score && j < i)
@@ -644,7 +664,7 @@ fn refine_all(frame: &GrayFrame, coarse: &[Detection], opts: &HoughOptions) -> V
             .map(|(_, o)| (o.x_px, o.y_px, o.r_px))
             .collect();
         let alone = all.is_empty();
-        let fit = refine_disc(frame, d, &all, opts).or_else(|| {
+        let fit = refine_disc_reference(frame, d, &all, opts).or_else(|| {
             let strong: Vec<(f64, f64, f64)> = coarse
                 .iter()
                 .enumerate()
@@ -652,7 +672,7 @@ fn refine_all(frame: &GrayFrame, coarse: &[Detection], opts: &HoughOptions) -> V
                 .map(|(_, o)| (o.x_px, o.y_px, o.r_px))
                 .collect();
             (strong.len() < all.len())
-                .then(|| refine_disc(frame, d, &strong, opts))
+                .then(|| refine_disc_reference(frame, d, &strong, opts))
                 .flatten()
         });
         if let Some(f) = fit {
@@ -680,13 +700,13 @@ fn refine_all(frame: &GrayFrame, coarse: &[Detection], opts: &HoughOptions) -> V
             continue;
         }
         // a refit that fails keeps the pass-1 result
-        out.push(refine_disc(frame, d, &neigh, opts).unwrap_or(*d));
+        out.push(refine_disc_reference(frame, d, &neigh, opts).unwrap_or(*d));
     }
     out
 }
 
 /// Unmasked pixels (x, y, level) with `lo <= rho <= hi` from (cx, cy).
-fn gather(
+fn gather_reference(
     frame: &GrayFrame,
     cx: f64,
     cy: f64,
@@ -712,7 +732,7 @@ fn gather(
     }
 }
 
-fn median_of(v: &mut [f64]) -> Option<f64> {
+pub(crate) fn median_of(v: &mut [f64]) -> Option<f64> {
     if v.is_empty() {
         return None;
     }
@@ -722,7 +742,7 @@ fn median_of(v: &mut [f64]) -> Option<f64> {
 }
 
 /// Gauss-Newton fit of the disc model around one coarse circle.
-fn refine_disc(
+fn refine_disc_reference(
     frame: &GrayFrame,
     d: &Detection,
     neigh: &[(f64, f64, f64)],
@@ -736,9 +756,9 @@ fn refine_disc(
     };
     let mut px: Vec<(f64, f64, f64)> = Vec::new();
     // initial levels: medians outside and inside the rim
-    gather(frame, cx, cy, r + 1.5, r + 3.0, neigh, &mut px);
+    gather_reference(frame, cx, cy, r + 1.5, r + 3.0, neigh, &mut px);
     let mut bg = median_of(&mut px.iter().map(|p| p.2).collect::<Vec<_>>())?;
-    gather(frame, cx, cy, 0.0, (r - 1.5).max(0.8), neigh, &mut px);
+    gather_reference(frame, cx, cy, 0.0, (r - 1.5).max(0.8), neigh, &mut px);
     let inner = median_of(&mut px.iter().map(|p| p.2).collect::<Vec<_>>())?;
     let mut amp = inner - bg;
     if amp * sign <= 0.0 {
@@ -752,7 +772,7 @@ fn refine_disc(
     let mut gathered_at = (cx, cy, r);
     let gather_band = |r: f64, wr: f64| (r - 1.5 - wr - margin, r + 1.5 + wr + margin);
     let (lo, hi) = gather_band(r, wr);
-    gather(frame, cx, cy, lo, hi, neigh, &mut px);
+    gather_reference(frame, cx, cy, lo, hi, neigh, &mut px);
     let mut res: Vec<f64> = Vec::with_capacity(px.len());
     let mut rows: Vec<[f64; 6]> = Vec::with_capacity(px.len());
     for iter in 0..15 {
@@ -760,7 +780,7 @@ fn refine_disc(
         let (g0, g1, g2) = gathered_at;
         if ((cx - g0).powi(2) + (cy - g1).powi(2)).sqrt() + (r - g2).abs() > margin - 0.25 {
             let (lo, hi) = gather_band(r, wr);
-            gather(frame, cx, cy, lo, hi, neigh, &mut px);
+            gather_reference(frame, cx, cy, lo, hi, neigh, &mut px);
             gathered_at = (cx, cy, r);
         }
         res.clear();
@@ -851,7 +871,7 @@ fn refine_disc(
 
 /// Squared distance between two detections' centres (px^2).
 #[inline]
-fn dist2(a: &Detection, b: &Detection) -> f64 {
+pub(crate) fn dist2(a: &Detection, b: &Detection) -> f64 {
     (a.x_px - b.x_px).powi(2) + (a.y_px - b.y_px).powi(2)
 }
 
@@ -863,7 +883,7 @@ fn masked(x: f64, y: f64, neigh: &[(f64, f64, f64)]) -> bool {
 }
 
 /// Solves a symmetric positive definite 6x6 system by Cholesky.
-fn solve6(a: [[f64; 6]; 6], b: [f64; 6]) -> Option<[f64; 6]> {
+pub(crate) fn solve6(a: [[f64; 6]; 6], b: [f64; 6]) -> Option<[f64; 6]> {
     let m = nalgebra::Matrix6::from_fn(|i, j| a[i][j]);
     let v = nalgebra::Vector6::from_column_slice(&b);
     let x = m.cholesky()?.solve(&v);

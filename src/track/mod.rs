@@ -21,6 +21,7 @@
 pub mod frames_io;
 pub mod hough;
 pub mod link;
+mod refine;
 pub mod score;
 pub mod walls;
 
