@@ -10,7 +10,8 @@
 //! Set `GDAMP_BENCH_QUICK=1` for fewer repetitions.
 
 use gdamp::render::frames::{render_frame, Disc, FrameOptions, GrayFrame, Scene};
-use gdamp::track::hough::{detect_circles, HoughOptions};
+use gdamp::track::hough::{detect_circles, detect_circles_reference, Detection, HoughOptions};
+use gdamp::track::link::{link_tracks, link_tracks_dense, LinkOptions};
 use gdamp::track::score::{score_circles, Circle, Score};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -116,6 +117,9 @@ fn main() {
         let t_full = time_median(reps, || {
             detect_circles(&frames[0], &full).unwrap();
         });
+        let t_ref = time_median(reps, || {
+            detect_circles_reference(&frames[0], &full).unwrap();
+        });
         let t_coarse = time_median(reps, || {
             detect_circles(&frames[0], &coarse).unwrap();
         });
@@ -136,6 +140,13 @@ fn main() {
         println!(
             "    refinement share:              {:8.2} ms",
             (t_full - t_coarse) * 1e3
+        );
+        println!(
+            "  reference refinement (before):   {:8.2} ms  {:7.1} MPx/s  (refinement {:.2} ms; fast is x{:.2} overall)",
+            t_ref * 1e3,
+            mpx / t_ref,
+            (t_ref - t_coarse) * 1e3,
+            t_ref / t_full
         );
         println!(
             "  detect (both polarities):        {:8.2} ms  {:7.1} MPx/s",
@@ -163,6 +174,52 @@ fn main() {
             n_frames as f64 * mpx / t1,
             n_frames as f64 * mpx / tn,
             t1 / tn
+        );
+    }
+
+    // linking: synthetic detections of beads on noisy straight paths
+    for n_beads in [150usize, 600] {
+        let mut pos: Vec<(f64, f64, f64, f64)> = (0..n_beads)
+            .map(|_| {
+                (
+                    rng.random_range(0.0..1024.0),
+                    rng.random_range(0.0..1024.0),
+                    rng.random_range(-4.0..4.0),
+                    rng.random_range(-4.0..4.0),
+                )
+            })
+            .collect();
+        let n_link = 50;
+        let frames: Vec<Vec<Detection>> = (0..n_link)
+            .map(|_| {
+                pos.iter_mut()
+                    .filter_map(|p| {
+                        p.0 += p.2 + rng.random_range(-0.3..0.3);
+                        p.1 += p.3 + rng.random_range(-0.3..0.3);
+                        (rng.random_range(0.0..1.0) > 0.05).then_some(Detection {
+                            x_px: p.0,
+                            y_px: p.1,
+                            r_px: 15.0,
+                            score: 1.0,
+                            polarity: gdamp::render::frames::Polarity::Dark,
+                        })
+                    })
+                    .collect()
+            })
+            .collect();
+        let lo = LinkOptions::default();
+        let ts = time_median(reps, || {
+            link_tracks(&frames, &lo);
+        });
+        let td = time_median(3, || {
+            link_tracks_dense(&frames, &lo);
+        });
+        assert_eq!(link_tracks(&frames, &lo), link_tracks_dense(&frames, &lo));
+        println!(
+            "linking {n_beads} beads: sparse {:.3} ms/frame, dense Hungarian (before) {:.3} ms/frame (x{:.1}); same tracks",
+            ts * 1e3 / n_link as f64,
+            td * 1e3 / n_link as f64,
+            td / ts
         );
     }
 
