@@ -217,9 +217,23 @@ fn sobel_noise<T: Level>(px: &[T], w: usize, h: usize) -> f64 {
     if vals.is_empty() {
         return 0.0;
     }
+    // the value of rank len/2, by counting (values are small integers)
     let mid = vals.len() / 2;
-    let (_, m, _) = vals.select_nth_unstable(mid);
-    *m as f64 / 0.6745
+    let top = vals.iter().copied().max().unwrap_or(0) as usize;
+    let mut hist = vec![0u32; top + 1];
+    for &v in &vals {
+        hist[v as usize] += 1;
+    }
+    let mut seen = 0usize;
+    let mut m = top;
+    for (v, &c) in hist.iter().enumerate() {
+        seen += c as usize;
+        if seen > mid {
+            m = v;
+            break;
+        }
+    }
+    m as f64 / 0.6745
 }
 
 fn edge_map_typed<T: Level>(px: &[T], w: usize, h: usize, thr_raw: f64) -> EdgeMap {
@@ -318,10 +332,13 @@ fn vote(edges: &[Edge], w: usize, h: usize, radii: &[f32], sign: f32, acc: &mut 
         let (nx, ny) = (sign * gx * inv, sign * gy * inv);
         let (x, y) = (e.x as f32, e.y as f32);
         for &r in radii {
-            let cx = (x + r * nx + 0.5).floor();
-            let cy = (y + r * ny + 0.5).floor();
-            if cx >= 0.0 && cy >= 0.0 && cx < wf && cy < hf {
-                let i = cy as usize * w + cx as usize;
+            // floor(v) >= 0 iff v >= 0, floor(v) < w iff v < w (w whole), and
+            // for v >= 0 truncation is floor: the cell of the reference's
+            // floor() without a libm call
+            let vx = x + r * nx + 0.5;
+            let vy = y + r * ny + 0.5;
+            if vx >= 0.0 && vy >= 0.0 && vx < wf && vy < hf {
+                let i = vy as usize * w + vx as usize;
                 acc[i] = acc[i].saturating_add(1);
             }
         }
@@ -549,12 +566,32 @@ fn drop_opposite_overlaps(mut v: Vec<Detection>) -> Vec<Detection> {
             .then(a.y_px.total_cmp(&b.y_px))
             .then(a.x_px.total_cmp(&b.x_px))
     });
+    // kept ones bucketed in cells as wide as the largest clash distance
+    let rmax = v.iter().map(|d| d.r_px).fold(0.0f64, f64::max);
+    let cell = (2.0 * rmax - 2.0).max(1.0);
+    let key = |d: &Detection| ((d.x_px / cell).floor() as i64, (d.y_px / cell).floor() as i64);
+    let mut grid: std::collections::HashMap<(i64, i64), Vec<usize>> =
+        std::collections::HashMap::new();
     let mut out: Vec<Detection> = Vec::with_capacity(v.len());
     for d in v {
-        let clash = out.iter().any(|o| {
-            o.polarity != d.polarity && dist2(o, &d) < (o.r_px + d.r_px - 2.0).max(0.0).powi(2)
-        });
+        let (kx, ky) = key(&d);
+        let mut clash = false;
+        'cells: for bx in kx - 1..=kx + 1 {
+            for by in ky - 1..=ky + 1 {
+                if let Some(l) = grid.get(&(bx, by)) {
+                    if l.iter().any(|&k| {
+                        let o = &out[k];
+                        o.polarity != d.polarity
+                            && dist2(o, &d) < (o.r_px + d.r_px - 2.0).max(0.0).powi(2)
+                    }) {
+                        clash = true;
+                        break 'cells;
+                    }
+                }
+            }
+        }
         if !clash {
+            grid.entry((kx, ky)).or_default().push(out.len());
             out.push(d);
         }
     }
@@ -597,7 +634,9 @@ fn detect_with(frame: &GrayFrame, opts: &HoughOptions, refine: RefineFn) -> Resu
     Ok(found)
 }
 
-/// Indices of the detections [`dedup`] keeps, strongest first.
+/// Indices of the detections [`dedup`] keeps, strongest first: greedy, each
+/// kept if no stronger kept one lies closer than `min_dist`. Kept ones are
+/// bucketed in a grid of `min_dist` cells, so each test looks at 3x3 buckets.
 pub(crate) fn dedup_indices(v: &[Detection], min_dist: f64) -> Vec<usize> {
     let mut order: Vec<usize> = (0..v.len()).collect();
     order.sort_by(|&a, &b| {
@@ -606,32 +645,41 @@ pub(crate) fn dedup_indices(v: &[Detection], min_dist: f64) -> Vec<usize> {
             .then(v[a].y_px.total_cmp(&v[b].y_px))
             .then(v[a].x_px.total_cmp(&v[b].x_px))
     });
+    if !(min_dist > 0.0) {
+        return order;
+    }
+    let cell = min_dist;
+    let key = |d: &Detection| ((d.x_px / cell).floor() as i64, (d.y_px / cell).floor() as i64);
+    let mut grid: std::collections::HashMap<(i64, i64), Vec<usize>> =
+        std::collections::HashMap::new();
     let mut out: Vec<usize> = Vec::new();
     for i in order {
-        if out
-            .iter()
-            .all(|&k| dist2(&v[k], &v[i]) >= min_dist * min_dist)
-        {
+        let (kx, ky) = key(&v[i]);
+        let mut free = true;
+        'cells: for bx in kx - 1..=kx + 1 {
+            for by in ky - 1..=ky + 1 {
+                if let Some(l) = grid.get(&(bx, by)) {
+                    if l.iter().any(|&k| dist2(&v[k], &v[i]) < min_dist * min_dist) {
+                        free = false;
+                        break 'cells;
+                    }
+                }
+            }
+        }
+        if free {
+            grid.entry((kx, ky)).or_default().push(i);
             out.push(i);
         }
     }
     out
 }
 
-fn dedup(mut v: Vec<Detection>, min_dist: f64) -> Vec<Detection> {
-    // strongest first; ties by position so the result does not depend on input order
-    v.sort_by(|a, b| {
-        b.score
-            .total_cmp(&a.score)
-            .then(a.y_px.total_cmp(&b.y_px))
-            .then(a.x_px.total_cmp(&b.x_px))
-    });
-    let mut out: Vec<Detection> = Vec::new();
-    for d in v {
-        if out.iter().all(|o| dist2(o, &d) >= min_dist * min_dist) {
-            out.push(d);
-        }
-    }
+/// The strongest of any detections closer than `min_dist`, sorted by (y, x).
+fn dedup(v: Vec<Detection>, min_dist: f64) -> Vec<Detection> {
+    let mut out: Vec<Detection> = dedup_indices(&v, min_dist)
+        .into_iter()
+        .map(|i| v[i])
+        .collect();
     out.sort_by(|a, b| a.y_px.total_cmp(&b.y_px).then(a.x_px.total_cmp(&b.x_px)));
     out
 }

@@ -143,6 +143,33 @@ pub(crate) fn refine_all(
     out
 }
 
+/// The reference's median of the levels of `px` (the value of rank len/2),
+/// by counting for 8-bit levels.
+fn level_median(px: &[(f64, f64, f64)], vals: &mut Vec<f64>, eight: bool) -> Option<f64> {
+    if px.is_empty() {
+        return None;
+    }
+    if eight {
+        let mut hist = [0u32; 256];
+        for p in px {
+            hist[p.2 as usize & 255] += 1;
+        }
+        let mid = px.len() / 2;
+        let mut seen = 0usize;
+        for (v, &c) in hist.iter().enumerate() {
+            seen += c as usize;
+            if seen > mid {
+                return Some(v as f64);
+            }
+        }
+        None
+    } else {
+        vals.clear();
+        vals.extend(px.iter().map(|p| p.2));
+        median_of(vals)
+    }
+}
+
 #[inline]
 fn masked(x: f64, y: f64, neigh: &[(f64, f64, f64)]) -> bool {
     neigh
@@ -258,14 +285,11 @@ fn refine_disc(
     } else {
         1.0
     };
+    let eight = matches!(frame.pixels, Pixels::U8(_));
     gather(frame, cx, cy, r + 1.5, r + 3.0, neigh, scn, px);
-    vals.clear();
-    vals.extend(px.iter().map(|p| p.2));
-    let mut bg = median_of(vals)?;
+    let mut bg = level_median(px, vals, eight)?;
     gather(frame, cx, cy, 0.0, (r - 1.5).max(0.8), neigh, scn, px);
-    vals.clear();
-    vals.extend(px.iter().map(|p| p.2));
-    let inner = median_of(vals)?;
+    let inner = level_median(px, vals, eight)?;
     let mut amp = inner - bg;
     if amp * sign <= 0.0 {
         return None;
@@ -316,26 +340,26 @@ fn refine_disc(
             }
             count += 1;
             let u = (r - rho) / wr;
-            let (e, de, k) = if u <= -0.5 {
-                (0.0, 0.0, 0u8)
-            } else if u >= 0.5 {
-                (1.0, 0.0, 1u8)
-            } else {
-                (u + 0.5, 1.0, 2u8)
-            };
+            // the reference's e: 0 for u <= -1/2, 1 for u >= 1/2, u + 1/2 between
+            let e = (u + 0.5).clamp(0.0, 1.0);
+            let ramp = u > -0.5 && u < 0.5;
             let rv = v - (bg + amp * e);
-            let row = if k == 2 {
-                let g = amp * de / wr;
-                [g * dx / rho, g * dy / rho, g, 1.0, e, -amp * de * u / wr]
-            } else {
-                [0.0; 6]
-            };
             if need_scale {
+                let (row, k) = if ramp {
+                    let g = amp / wr;
+                    ([g * dx / rho, g * dy / rho, g, 1.0, e, -amp * u / wr], 2u8)
+                } else {
+                    ([0.0; 6], (e == 1.0) as u8)
+                };
                 res.push(rv);
                 rows.push(row);
                 kind.push(k);
+            } else if ramp {
+                let g = amp / wr;
+                let row = [g * dx / rho, g * dy / rho, g, 1.0, e, -amp * u / wr];
+                accumulate(&mut jtj, &mut jtr, 2, &row, rv, kh_fused);
             } else {
-                accumulate(&mut jtj, &mut jtr, k, &row, rv, kh_fused);
+                flat(&mut jtj, &mut jtr, e, rv, kh_fused);
             }
         }
         if count < 12 {
@@ -398,17 +422,7 @@ fn refine_disc(
 fn accumulate(jtj: &mut [[f64; 6]; 6], jtr: &mut [f64; 6], k: u8, j: &[f64; 6], rv: f64, kh: f64) {
     let wt = if rv.abs() <= kh { 1.0 } else { kh / rv.abs() };
     match k {
-        0 => {
-            jtr[3] += wt * rv;
-            jtj[3][3] += wt;
-        }
-        1 => {
-            jtr[3] += wt * rv;
-            jtr[4] += wt * rv;
-            jtj[3][3] += wt;
-            jtj[3][4] += wt;
-            jtj[4][4] += wt;
-        }
+        0 | 1 => flat(jtj, jtr, k as f64, rv, kh),
         _ => {
             for a in 0..6 {
                 let wa = wt * j[a];
@@ -419,6 +433,21 @@ fn accumulate(jtj: &mut [[f64; 6]; 6], jtr: &mut [f64; 6], k: u8, j: &[f64; 6], 
             }
         }
     }
+}
+
+/// The terms of a flat pixel (row `[0, 0, 0, 1, e, 0]`, e = 0 or 1) without
+/// a branch on e: where e = 0 the added terms are zeros, as in the full
+/// product.
+#[inline(always)]
+fn flat(jtj: &mut [[f64; 6]; 6], jtr: &mut [f64; 6], e: f64, rv: f64, kh: f64) {
+    let wt = if rv.abs() <= kh { 1.0 } else { kh / rv.abs() };
+    let wrv = wt * rv;
+    let we = wt * e;
+    jtr[3] += wrv;
+    jtr[4] += wrv * e;
+    jtj[3][3] += wt;
+    jtj[3][4] += we;
+    jtj[4][4] += we;
 }
 
 #[cfg(test)]
