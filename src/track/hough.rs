@@ -569,7 +569,12 @@ fn drop_opposite_overlaps(mut v: Vec<Detection>) -> Vec<Detection> {
     // kept ones bucketed in cells as wide as the largest clash distance
     let rmax = v.iter().map(|d| d.r_px).fold(0.0f64, f64::max);
     let cell = (2.0 * rmax - 2.0).max(1.0);
-    let key = |d: &Detection| ((d.x_px / cell).floor() as i64, (d.y_px / cell).floor() as i64);
+    let key = |d: &Detection| {
+        (
+            (d.x_px / cell).floor() as i64,
+            (d.y_px / cell).floor() as i64,
+        )
+    };
     let mut grid: std::collections::HashMap<(i64, i64), Vec<usize>> =
         std::collections::HashMap::new();
     let mut out: Vec<Detection> = Vec::with_capacity(v.len());
@@ -645,11 +650,16 @@ pub(crate) fn dedup_indices(v: &[Detection], min_dist: f64) -> Vec<usize> {
             .then(v[a].y_px.total_cmp(&v[b].y_px))
             .then(v[a].x_px.total_cmp(&v[b].x_px))
     });
-    if !(min_dist > 0.0) {
+    if min_dist.is_nan() || min_dist <= 0.0 {
         return order;
     }
     let cell = min_dist;
-    let key = |d: &Detection| ((d.x_px / cell).floor() as i64, (d.y_px / cell).floor() as i64);
+    let key = |d: &Detection| {
+        (
+            (d.x_px / cell).floor() as i64,
+            (d.y_px / cell).floor() as i64,
+        )
+    };
     let mut grid: std::collections::HashMap<(i64, i64), Vec<usize>> =
         std::collections::HashMap::new();
     let mut out: Vec<usize> = Vec::new();

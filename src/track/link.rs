@@ -59,6 +59,10 @@ struct Live {
     seen: usize,
 }
 
+/// One connected component of the gate graph: its tracks, its detections
+/// (both ascending) and its gated edges (track, detection, squared distance).
+type Component = (Vec<usize>, Vec<usize>, Vec<(usize, usize, f64)>);
+
 /// Streaming linker: feed frames in order with [`Linker::push`].
 #[derive(Debug, Clone)]
 pub struct Linker {
@@ -215,7 +219,7 @@ impl Linker {
             }
         }
         let mut comp_of: HashMap<usize, usize> = HashMap::new();
-        let mut comps: Vec<(Vec<usize>, Vec<usize>, Vec<(usize, usize, f64)>)> = Vec::new();
+        let mut comps: Vec<Component> = Vec::new();
         for &(i, j, c) in &edges {
             let root = find(&mut parent, i);
             let k = *comp_of.entry(root).or_insert_with(|| {

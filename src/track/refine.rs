@@ -32,6 +32,7 @@ struct Scratch {
     rows: Vec<[f64; 6]>,
     /// Kind of each row: 0 flat at e = 0, 1 flat at e = 1, 2 on the ramp.
     kind: Vec<u8>,
+    keys: Vec<u64>,
     neigh: Vec<(f64, f64, f64)>,
 }
 
@@ -277,6 +278,7 @@ fn refine_disc(
         res,
         rows,
         kind,
+        keys,
         neigh: scn,
     } = sc;
     let (mut cx, mut cy, mut r) = (d.x_px, d.y_px, d.r_px);
@@ -366,9 +368,17 @@ fn refine_disc(
             return None;
         }
         if need_scale {
-            vals.clear();
-            vals.extend(res.iter().map(|v| v.abs()));
-            scale = (1.4826 * median_of(vals)?).max(1e-6 * frame.max_level());
+            // median of |res| on the bit patterns: for non-negative floats
+            // their order is the numeric (total_cmp) order, and integer
+            // comparisons are cheaper
+            keys.clear();
+            keys.extend(res.iter().map(|v| v.abs().to_bits()));
+            if keys.is_empty() {
+                return None;
+            }
+            let mid = keys.len() / 2;
+            let m = f64::from_bits(*keys.select_nth_unstable(mid).1);
+            scale = (1.4826 * m).max(1e-6 * frame.max_level());
             let kh = 2.0 * scale;
             for ((row, &rv), &k) in rows.iter().zip(res.iter()).zip(kind.iter()) {
                 accumulate(&mut jtj, &mut jtr, k, row, rv, kh);
