@@ -6,7 +6,10 @@
 //! distance to the prediction, within a gate of `max_step_px` (scaled up for
 //! frames a track has missed). Solving the whole frame's assignment at once,
 //! instead of greedy nearest neighbours, is what keeps two beads that pass
-//! close from swapping identities. A track missing for more than
+//! close from swapping identities. The optimum is found per connected
+//! component of the gate graph (a track and a detection are joined when the
+//! detection lies in the track's gate), which gives the same assignment as
+//! one dense problem at a fraction of its O(n^3) cost. A track missing for more than
 //! `max_gap_frames` frames ends; an unassigned detection starts a new track.
 //! Track ids count from 0 in order of first appearance (ties in frame by
 //! detection order), so the result is deterministic.
