@@ -140,6 +140,41 @@ pub struct Detection {
     pub polarity: Polarity,
 }
 
+/// A cheap hasher for the integer keys of the bucket grids (grid cells,
+/// indices): a multiply-rotate mix. The maps are only looked up, never
+/// iterated, so the hash has no effect on any result.
+#[derive(Default, Clone, Copy)]
+pub(crate) struct CellHasher(u64);
+
+impl std::hash::Hasher for CellHasher {
+    #[inline]
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    #[inline]
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.write_u64(b as u64);
+        }
+    }
+    #[inline]
+    fn write_u64(&mut self, v: u64) {
+        self.0 = (self.0.rotate_left(5) ^ v).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
+    }
+    #[inline]
+    fn write_i64(&mut self, v: i64) {
+        self.write_u64(v as u64);
+    }
+    #[inline]
+    fn write_usize(&mut self, v: usize) {
+        self.write_u64(v as u64);
+    }
+}
+
+/// A hash map keyed by grid cells or indices, with [`CellHasher`].
+pub(crate) type CellMap<K, V> =
+    std::collections::HashMap<K, V, std::hash::BuildHasherDefault<CellHasher>>;
+
 /// An edge pixel: position and raw Sobel components (8x grey levels per px).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct Edge {
@@ -416,8 +451,7 @@ fn nms(cands: Vec<(u32, usize)>, w: usize, min_dist: f64, polarity: Polarity) ->
     let mut out: Vec<Peak> = Vec::new();
     let d2 = min_dist * min_dist;
     let cell = min_dist.max(1.0);
-    let mut grid: std::collections::HashMap<(i64, i64), Vec<usize>> =
-        std::collections::HashMap::new();
+    let mut grid: CellMap<(i64, i64), Vec<usize>> = CellMap::default();
     for (s, i) in cands {
         let (x, y) = ((i % w) as f64, (i / w) as f64);
         let (gx, gy) = ((x / cell).floor() as i64, (y / cell).floor() as i64);
@@ -575,8 +609,7 @@ fn drop_opposite_overlaps(mut v: Vec<Detection>) -> Vec<Detection> {
             (d.y_px / cell).floor() as i64,
         )
     };
-    let mut grid: std::collections::HashMap<(i64, i64), Vec<usize>> =
-        std::collections::HashMap::new();
+    let mut grid: CellMap<(i64, i64), Vec<usize>> = CellMap::default();
     let mut out: Vec<Detection> = Vec::with_capacity(v.len());
     for d in v {
         let (kx, ky) = key(&d);
@@ -660,8 +693,7 @@ pub(crate) fn dedup_indices(v: &[Detection], min_dist: f64) -> Vec<usize> {
             (d.y_px / cell).floor() as i64,
         )
     };
-    let mut grid: std::collections::HashMap<(i64, i64), Vec<usize>> =
-        std::collections::HashMap::new();
+    let mut grid: CellMap<(i64, i64), Vec<usize>> = CellMap::default();
     let mut out: Vec<usize> = Vec::new();
     for i in order {
         let (kx, ky) = key(&v[i]);

@@ -14,9 +14,9 @@
 //! Track ids count from 0 in order of first appearance (ties in frame by
 //! detection order), so the result is deterministic.
 
+use super::hough::CellMap;
 use super::hough::Detection;
 use super::score::hungarian;
-use std::collections::HashMap;
 
 /// Options of [`Linker`] and [`link_tracks`].
 #[derive(Debug, Clone, PartialEq)]
@@ -174,7 +174,7 @@ impl Linker {
         // detections bucketed in a grid of max_step_px cells
         let cell = self.opts.max_step_px.max(1e-6);
         let key = |x: f64, y: f64| ((x / cell).floor() as i64, (y / cell).floor() as i64);
-        let mut grid: HashMap<(i64, i64), Vec<usize>> = HashMap::new();
+        let mut grid: CellMap<(i64, i64), Vec<usize>> = CellMap::default();
         for (j, d) in dets.iter().enumerate() {
             grid.entry(key(d.x_px, d.y_px)).or_default().push(j);
         }
@@ -221,7 +221,7 @@ impl Linker {
                 parent[a.max(b)] = a.min(b);
             }
         }
-        let mut comp_of: HashMap<usize, usize> = HashMap::new();
+        let mut comp_of: CellMap<usize, usize> = CellMap::default();
         let mut comps: Vec<Component> = Vec::new();
         for &(i, j, c) in &edges {
             let root = find(&mut parent, i);

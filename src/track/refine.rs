@@ -17,9 +17,9 @@
 //!   the sums are unchanged;
 //! * reuses its buffers across discs instead of allocating per disc.
 
+use super::hough::CellMap;
 use super::hough::{dist2, median_of, solve6, Detection, HoughOptions};
 use crate::render::frames::{GrayFrame, Pixels, Polarity};
-use std::collections::HashMap;
 
 /// Buffers reused across the discs of one frame.
 #[derive(Default)]
@@ -40,14 +40,14 @@ struct Scratch {
 /// of buckets at least as wide as the largest possible `near` distance.
 struct NearGrid {
     cell: f64,
-    map: HashMap<(i64, i64), Vec<usize>>,
+    map: CellMap<(i64, i64), Vec<usize>>,
 }
 
 impl NearGrid {
     fn new(v: &[Detection]) -> Self {
         let rmax = v.iter().map(|d| d.r_px).fold(0.0f64, f64::max);
         let cell = (2.0 * rmax + 6.0).max(1.0) * (1.0 + 1e-9) + 1e-9;
-        let mut map: HashMap<(i64, i64), Vec<usize>> = HashMap::new();
+        let mut map: CellMap<(i64, i64), Vec<usize>> = CellMap::default();
         for (i, d) in v.iter().enumerate() {
             map.entry(Self::key(cell, d)).or_default().push(i);
         }
