@@ -140,6 +140,41 @@ pub struct Detection {
     pub polarity: Polarity,
 }
 
+/// A cheap hasher for the integer keys of the bucket grids (grid cells,
+/// indices): a multiply-rotate mix. The maps are only looked up, never
+/// iterated, so the hash has no effect on any result.
+#[derive(Default, Clone, Copy)]
+pub(crate) struct CellHasher(u64);
+
+impl std::hash::Hasher for CellHasher {
+    #[inline]
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    #[inline]
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.write_u64(b as u64);
+        }
+    }
+    #[inline]
+    fn write_u64(&mut self, v: u64) {
+        self.0 = (self.0.rotate_left(5) ^ v).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
+    }
+    #[inline]
+    fn write_i64(&mut self, v: i64) {
+        self.write_u64(v as u64);
+    }
+    #[inline]
+    fn write_usize(&mut self, v: usize) {
+        self.write_u64(v as u64);
+    }
+}
+
+/// A hash map keyed by grid cells or indices, with [`CellHasher`].
+pub(crate) type CellMap<K, V> =
+    std::collections::HashMap<K, V, std::hash::BuildHasherDefault<CellHasher>>;
+
 /// An edge pixel: position and raw Sobel components (8x grey levels per px).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct Edge {
@@ -217,9 +252,23 @@ fn sobel_noise<T: Level>(px: &[T], w: usize, h: usize) -> f64 {
     if vals.is_empty() {
         return 0.0;
     }
+    // the value of rank len/2, by counting (values are small integers)
     let mid = vals.len() / 2;
-    let (_, m, _) = vals.select_nth_unstable(mid);
-    *m as f64 / 0.6745
+    let top = vals.iter().copied().max().unwrap_or(0) as usize;
+    let mut hist = vec![0u32; top + 1];
+    for &v in &vals {
+        hist[v as usize] += 1;
+    }
+    let mut seen = 0usize;
+    let mut m = top;
+    for (v, &c) in hist.iter().enumerate() {
+        seen += c as usize;
+        if seen > mid {
+            m = v;
+            break;
+        }
+    }
+    m as f64 / 0.6745
 }
 
 fn edge_map_typed<T: Level>(px: &[T], w: usize, h: usize, thr_raw: f64) -> EdgeMap {
@@ -318,10 +367,13 @@ fn vote(edges: &[Edge], w: usize, h: usize, radii: &[f32], sign: f32, acc: &mut 
         let (nx, ny) = (sign * gx * inv, sign * gy * inv);
         let (x, y) = (e.x as f32, e.y as f32);
         for &r in radii {
-            let cx = (x + r * nx + 0.5).floor();
-            let cy = (y + r * ny + 0.5).floor();
-            if cx >= 0.0 && cy >= 0.0 && cx < wf && cy < hf {
-                let i = cy as usize * w + cx as usize;
+            // floor(v) >= 0 iff v >= 0, floor(v) < w iff v < w (w whole), and
+            // for v >= 0 truncation is floor: the cell of the reference's
+            // floor() without a libm call
+            let vx = x + r * nx + 0.5;
+            let vy = y + r * ny + 0.5;
+            if vx >= 0.0 && vy >= 0.0 && vx < wf && vy < hf {
+                let i = vy as usize * w + vx as usize;
                 acc[i] = acc[i].saturating_add(1);
             }
         }
@@ -399,8 +451,7 @@ fn nms(cands: Vec<(u32, usize)>, w: usize, min_dist: f64, polarity: Polarity) ->
     let mut out: Vec<Peak> = Vec::new();
     let d2 = min_dist * min_dist;
     let cell = min_dist.max(1.0);
-    let mut grid: std::collections::HashMap<(i64, i64), Vec<usize>> =
-        std::collections::HashMap::new();
+    let mut grid: CellMap<(i64, i64), Vec<usize>> = CellMap::default();
     for (s, i) in cands {
         let (x, y) = ((i % w) as f64, (i / w) as f64);
         let (gx, gy) = ((x / cell).floor() as i64, (y / cell).floor() as i64);
@@ -549,12 +600,36 @@ fn drop_opposite_overlaps(mut v: Vec<Detection>) -> Vec<Detection> {
             .then(a.y_px.total_cmp(&b.y_px))
             .then(a.x_px.total_cmp(&b.x_px))
     });
+    // kept ones bucketed in cells as wide as the largest clash distance
+    let rmax = v.iter().map(|d| d.r_px).fold(0.0f64, f64::max);
+    let cell = (2.0 * rmax - 2.0).max(1.0);
+    let key = |d: &Detection| {
+        (
+            (d.x_px / cell).floor() as i64,
+            (d.y_px / cell).floor() as i64,
+        )
+    };
+    let mut grid: CellMap<(i64, i64), Vec<usize>> = CellMap::default();
     let mut out: Vec<Detection> = Vec::with_capacity(v.len());
     for d in v {
-        let clash = out.iter().any(|o| {
-            o.polarity != d.polarity && dist2(o, &d) < (o.r_px + d.r_px - 2.0).max(0.0).powi(2)
-        });
+        let (kx, ky) = key(&d);
+        let mut clash = false;
+        'cells: for bx in kx - 1..=kx + 1 {
+            for by in ky - 1..=ky + 1 {
+                if let Some(l) = grid.get(&(bx, by)) {
+                    if l.iter().any(|&k| {
+                        let o = &out[k];
+                        o.polarity != d.polarity
+                            && dist2(o, &d) < (o.r_px + d.r_px - 2.0).max(0.0).powi(2)
+                    }) {
+                        clash = true;
+                        break 'cells;
+                    }
+                }
+            }
+        }
         if !clash {
+            grid.entry((kx, ky)).or_default().push(out.len());
             out.push(d);
         }
     }
@@ -563,9 +638,22 @@ fn drop_opposite_overlaps(mut v: Vec<Detection>) -> Vec<Detection> {
 
 /// Finds circles in a frame. See the module docs for the method.
 pub fn detect_circles(frame: &GrayFrame, opts: &HoughOptions) -> Result<Vec<Detection>> {
+    detect_with(frame, opts, super::refine::refine_all)
+}
+
+/// The slow twin of [`detect_circles`]: the same coarse stage, then the
+/// straightforward reference refinement that the fast one reproduces bit
+/// for bit. For tests and for the benchmark's before/after figures.
+pub fn detect_circles_reference(frame: &GrayFrame, opts: &HoughOptions) -> Result<Vec<Detection>> {
+    detect_with(frame, opts, refine_all_reference)
+}
+
+type RefineFn = fn(&GrayFrame, &[Detection], &HoughOptions) -> Vec<Detection>;
+
+fn detect_with(frame: &GrayFrame, opts: &HoughOptions, refine: RefineFn) -> Result<Vec<Detection>> {
     let (coarse, _em) = coarse_circles(frame, opts)?;
     let found = if opts.refine {
-        refine_all(frame, &coarse, opts)
+        refine(frame, &coarse, opts)
     } else {
         coarse
     };
@@ -584,8 +672,10 @@ pub fn detect_circles(frame: &GrayFrame, opts: &HoughOptions) -> Result<Vec<Dete
     Ok(found)
 }
 
-/// Indices of the detections [`dedup`] keeps, strongest first.
-fn dedup_indices(v: &[Detection], min_dist: f64) -> Vec<usize> {
+/// Indices of the detections [`dedup`] keeps, strongest first: greedy, each
+/// kept if no stronger kept one lies closer than `min_dist`. Kept ones are
+/// bucketed in a grid of `min_dist` cells, so each test looks at 3x3 buckets.
+pub(crate) fn dedup_indices(v: &[Detection], min_dist: f64) -> Vec<usize> {
     let mut order: Vec<usize> = (0..v.len()).collect();
     order.sort_by(|&a, &b| {
         v[b].score
@@ -593,36 +683,52 @@ fn dedup_indices(v: &[Detection], min_dist: f64) -> Vec<usize> {
             .then(v[a].y_px.total_cmp(&v[b].y_px))
             .then(v[a].x_px.total_cmp(&v[b].x_px))
     });
+    if min_dist.is_nan() || min_dist <= 0.0 {
+        return order;
+    }
+    let cell = min_dist;
+    let key = |d: &Detection| {
+        (
+            (d.x_px / cell).floor() as i64,
+            (d.y_px / cell).floor() as i64,
+        )
+    };
+    let mut grid: CellMap<(i64, i64), Vec<usize>> = CellMap::default();
     let mut out: Vec<usize> = Vec::new();
     for i in order {
-        if out
-            .iter()
-            .all(|&k| dist2(&v[k], &v[i]) >= min_dist * min_dist)
-        {
+        let (kx, ky) = key(&v[i]);
+        let mut free = true;
+        'cells: for bx in kx - 1..=kx + 1 {
+            for by in ky - 1..=ky + 1 {
+                if let Some(l) = grid.get(&(bx, by)) {
+                    if l.iter().any(|&k| dist2(&v[k], &v[i]) < min_dist * min_dist) {
+                        free = false;
+                        break 'cells;
+                    }
+                }
+            }
+        }
+        if free {
+            grid.entry((kx, ky)).or_default().push(i);
             out.push(i);
         }
     }
     out
 }
 
-fn dedup(mut v: Vec<Detection>, min_dist: f64) -> Vec<Detection> {
-    // strongest first; ties by position so the result does not depend on input order
-    v.sort_by(|a, b| {
-        b.score
-            .total_cmp(&a.score)
-            .then(a.y_px.total_cmp(&b.y_px))
-            .then(a.x_px.total_cmp(&b.x_px))
-    });
-    let mut out: Vec<Detection> = Vec::new();
-    for d in v {
-        if out.iter().all(|o| dist2(o, &d) >= min_dist * min_dist) {
-            out.push(d);
-        }
-    }
+/// The strongest of any detections closer than `min_dist`, sorted by (y, x).
+fn dedup(v: Vec<Detection>, min_dist: f64) -> Vec<Detection> {
+    let mut out: Vec<Detection> = dedup_indices(&v, min_dist)
+        .into_iter()
+        .map(|i| v[i])
+        .collect();
     out.sort_by(|a, b| a.y_px.total_cmp(&b.y_px).then(a.x_px.total_cmp(&b.x_px)));
     out
 }
 
+/// The slow, obviously right refinement that [`super::refine::refine_all`]
+/// must reproduce exactly (tests compare them bit for bit).
+///
 /// Refines every coarse circle in two passes. Pass 1: each candidate is
 /// fitted with all other candidates masking their pixels; if that fails, it
 /// is refitted with only the *stronger* candidates (more votes) masking, so
@@ -630,7 +736,11 @@ fn dedup(mut v: Vec<Detection>, min_dist: f64) -> Vec<Detection> {
 /// disc. Candidates whose fit fails are dropped, duplicates merged. Pass 2:
 /// each survivor is refitted from its pass-1 result with all other survivors
 /// masking, so touching discs do not pull each other.
-fn refine_all(frame: &GrayFrame, coarse: &[Detection], opts: &HoughOptions) -> Vec<Detection> {
+pub(crate) fn refine_all_reference(
+    frame: &GrayFrame,
+    coarse: &[Detection],
+    opts: &HoughOptions,
+) -> Vec<Detection> {
     let near = |a: &Detection, b: &Detection| dist2(a, b) < (a.r_px + b.r_px + 6.0).powi(2);
     let stronger = |a: &Detection, b: &Detection, i: usize, j: usize| {
         a.score > b.score || (a.score == b.score && j < i)
@@ -644,7 +754,7 @@ fn refine_all(frame: &GrayFrame, coarse: &[Detection], opts: &HoughOptions) -> V
             .map(|(_, o)| (o.x_px, o.y_px, o.r_px))
             .collect();
         let alone = all.is_empty();
-        let fit = refine_disc(frame, d, &all, opts).or_else(|| {
+        let fit = refine_disc_reference(frame, d, &all, opts).or_else(|| {
             let strong: Vec<(f64, f64, f64)> = coarse
                 .iter()
                 .enumerate()
@@ -652,7 +762,7 @@ fn refine_all(frame: &GrayFrame, coarse: &[Detection], opts: &HoughOptions) -> V
                 .map(|(_, o)| (o.x_px, o.y_px, o.r_px))
                 .collect();
             (strong.len() < all.len())
-                .then(|| refine_disc(frame, d, &strong, opts))
+                .then(|| refine_disc_reference(frame, d, &strong, opts))
                 .flatten()
         });
         if let Some(f) = fit {
@@ -680,13 +790,13 @@ fn refine_all(frame: &GrayFrame, coarse: &[Detection], opts: &HoughOptions) -> V
             continue;
         }
         // a refit that fails keeps the pass-1 result
-        out.push(refine_disc(frame, d, &neigh, opts).unwrap_or(*d));
+        out.push(refine_disc_reference(frame, d, &neigh, opts).unwrap_or(*d));
     }
     out
 }
 
 /// Unmasked pixels (x, y, level) with `lo <= rho <= hi` from (cx, cy).
-fn gather(
+fn gather_reference(
     frame: &GrayFrame,
     cx: f64,
     cy: f64,
@@ -712,7 +822,7 @@ fn gather(
     }
 }
 
-fn median_of(v: &mut [f64]) -> Option<f64> {
+pub(crate) fn median_of(v: &mut [f64]) -> Option<f64> {
     if v.is_empty() {
         return None;
     }
@@ -722,7 +832,7 @@ fn median_of(v: &mut [f64]) -> Option<f64> {
 }
 
 /// Gauss-Newton fit of the disc model around one coarse circle.
-fn refine_disc(
+fn refine_disc_reference(
     frame: &GrayFrame,
     d: &Detection,
     neigh: &[(f64, f64, f64)],
@@ -736,9 +846,9 @@ fn refine_disc(
     };
     let mut px: Vec<(f64, f64, f64)> = Vec::new();
     // initial levels: medians outside and inside the rim
-    gather(frame, cx, cy, r + 1.5, r + 3.0, neigh, &mut px);
+    gather_reference(frame, cx, cy, r + 1.5, r + 3.0, neigh, &mut px);
     let mut bg = median_of(&mut px.iter().map(|p| p.2).collect::<Vec<_>>())?;
-    gather(frame, cx, cy, 0.0, (r - 1.5).max(0.8), neigh, &mut px);
+    gather_reference(frame, cx, cy, 0.0, (r - 1.5).max(0.8), neigh, &mut px);
     let inner = median_of(&mut px.iter().map(|p| p.2).collect::<Vec<_>>())?;
     let mut amp = inner - bg;
     if amp * sign <= 0.0 {
@@ -752,7 +862,7 @@ fn refine_disc(
     let mut gathered_at = (cx, cy, r);
     let gather_band = |r: f64, wr: f64| (r - 1.5 - wr - margin, r + 1.5 + wr + margin);
     let (lo, hi) = gather_band(r, wr);
-    gather(frame, cx, cy, lo, hi, neigh, &mut px);
+    gather_reference(frame, cx, cy, lo, hi, neigh, &mut px);
     let mut res: Vec<f64> = Vec::with_capacity(px.len());
     let mut rows: Vec<[f64; 6]> = Vec::with_capacity(px.len());
     for iter in 0..15 {
@@ -760,7 +870,7 @@ fn refine_disc(
         let (g0, g1, g2) = gathered_at;
         if ((cx - g0).powi(2) + (cy - g1).powi(2)).sqrt() + (r - g2).abs() > margin - 0.25 {
             let (lo, hi) = gather_band(r, wr);
-            gather(frame, cx, cy, lo, hi, neigh, &mut px);
+            gather_reference(frame, cx, cy, lo, hi, neigh, &mut px);
             gathered_at = (cx, cy, r);
         }
         res.clear();
@@ -851,7 +961,7 @@ fn refine_disc(
 
 /// Squared distance between two detections' centres (px^2).
 #[inline]
-fn dist2(a: &Detection, b: &Detection) -> f64 {
+pub(crate) fn dist2(a: &Detection, b: &Detection) -> f64 {
     (a.x_px - b.x_px).powi(2) + (a.y_px - b.y_px).powi(2)
 }
 
@@ -863,7 +973,7 @@ fn masked(x: f64, y: f64, neigh: &[(f64, f64, f64)]) -> bool {
 }
 
 /// Solves a symmetric positive definite 6x6 system by Cholesky.
-fn solve6(a: [[f64; 6]; 6], b: [f64; 6]) -> Option<[f64; 6]> {
+pub(crate) fn solve6(a: [[f64; 6]; 6], b: [f64; 6]) -> Option<[f64; 6]> {
     let m = nalgebra::Matrix6::from_fn(|i, j| a[i][j]);
     let v = nalgebra::Vector6::from_column_slice(&b);
     let x = m.cholesky()?.solve(&v);
