@@ -144,6 +144,12 @@ pub struct Engine {
     beads: Vec<Bead>,
     pub(crate) motion: BoxMotion,
     heap: BinaryHeap<Ev>,
+    /// The beads' reference positions, velocities and times as separate
+    /// arrays (a copy of `beads`, kept in step by `sync`), so that the
+    /// all-pairs search vectorises.
+    soa: Soa,
+    /// Scratch: candidate pair times of the all-pairs search.
+    scratch: Vec<f64>,
     end_t: MinTree,
     end_kind: Vec<EndKind>,
     horizon_s: f64,
@@ -159,6 +165,14 @@ pub struct Engine {
     grid: Option<Grid>,
     /// Work done by the end walls on the beads, sum of J V_wall (J).
     pub wall_work_j: f64,
+}
+
+/// Bead references as structure of arrays.
+#[derive(Debug, Clone, Default)]
+struct Soa {
+    r: [Vec<f64>; 3],
+    v: [Vec<f64>; 3],
+    t: Vec<f64>,
 }
 
 /// The state of one bead at some time.
@@ -213,6 +227,12 @@ impl Engine {
             beads,
             motion,
             heap: BinaryHeap::with_capacity(4 * n + 16),
+            soa: Soa {
+                r: std::array::from_fn(|a| positions.iter().map(|p| p[a]).collect()),
+                v: std::array::from_fn(|_| vec![0.0; n]),
+                t: vec![0.0; n],
+            },
+            scratch: vec![f64::INFINITY; n],
             end_t: MinTree::new(n),
             end_kind: vec![EndKind::Recheck; n],
             horizon_s,
@@ -264,6 +284,93 @@ impl Engine {
         b.r = s.r_m;
         b.v = s.v_m_s;
         b.t = t;
+        self.sync(i);
+    }
+
+    /// After a kick, one step of the end-wall search for every bead (the
+    /// same arithmetic as `predict_end_from` with one step, branch-free over
+    /// the arrays so that it vectorises): contact now, or a lower bound.
+    /// The tree's inner nodes are left for the caller to rebuild.
+    fn kick_repredict(&mut self, t0: f64, bs: BoxState) {
+        let n = self.beads.len();
+        let h = self.p.half_m[0] - 0.5 * self.p.diameter_m;
+        let gx = self.p.gravity_m_s2[0];
+        let a_max = self.motion.accel_bound();
+        let (cp, cm) = ((gx + a_max).max(0.0), (-gx + a_max).max(0.0));
+        let t_max = t0 + self.horizon_s;
+        let min_step = 1e-12 * (1.0 + t0.abs());
+        let tol = super::roots::CONTACT_TOL_M;
+        let (rx, vx, tt) = (&self.soa.r[0][..n], &self.soa.v[0][..n], &self.soa.t[..n]);
+        let out = &mut self.scratch[..n];
+        // One conservative step from (f, f') with f'' <= c; 0 means contact now.
+        #[inline(always)]
+        fn step(f: f64, df: f64, c: f64, tol: f64, min_step: f64) -> f64 {
+            let touching = f >= -tol;
+            let away = if c > 0.0 {
+                (-df / c).max(min_step)
+            } else {
+                f64::INFINITY
+            };
+            let s = (df * df - 2.0 * c * f).max(0.0).sqrt();
+            let free = if c > 0.0 {
+                if df > 0.0 {
+                    -2.0 * f / (df + s)
+                } else {
+                    (s - df) / c
+                }
+            } else if df > 0.0 {
+                -f / df
+            } else {
+                f64::INFINITY
+            };
+            if touching {
+                if df > 0.0 {
+                    0.0
+                } else {
+                    away
+                }
+            } else {
+                free
+            }
+        }
+        for k in 0..n {
+            let dt = t0 - tt[k];
+            let d = rx[k] + dt * (vx[k] + 0.5 * gx * dt) - bs.x_m;
+            let w = vx[k] + gx * dt - bs.v_m_s;
+            let sp = step(d - h, w, cp, tol, min_step);
+            let sm = step(-d - h, -w, cm, tol, min_step);
+            // Encode: -1 contact on +, -2 contact on -, else the step.
+            out[k] = if sp == 0.0 {
+                -1.0
+            } else if sm == 0.0 {
+                -2.0
+            } else {
+                sp.min(sm)
+            };
+        }
+        for k in 0..n {
+            let s = self.scratch[k];
+            let (t, kind) = if s == -1.0 {
+                (t0, EndKind::Plus)
+            } else if s == -2.0 {
+                (t0, EndKind::Minus)
+            } else {
+                ((t0 + s).min(t_max), EndKind::Recheck)
+            };
+            self.end_t.set_lazy(k, t);
+            self.end_kind[k] = kind;
+        }
+    }
+
+    /// Copies bead `i`'s reference into the arrays of the pair search.
+    #[inline]
+    fn sync(&mut self, i: usize) {
+        let b = &self.beads[i];
+        for a in 0..3 {
+            self.soa.r[a][i] = b.r[a];
+            self.soa.v[a][i] = b.v[a];
+        }
+        self.soa.t[i] = b.t;
     }
 
     /// Time of the next event, without processing it.
@@ -373,7 +480,10 @@ impl Engine {
             }
         }
         self.beads[i].ver = self.beads[i].ver.wrapping_add(1);
+        self.sync(i);
         self.beads[j].ver = self.beads[j].ver.wrapping_add(1);
+        self.sync(i);
+        self.sync(j);
         self.counts.pair += 1;
         for k in [i, j] {
             self.predict_pair_side(k);
@@ -443,6 +553,7 @@ impl Engine {
             self.losses.side_walls_j += 0.5 * self.p.bead_mass_kg * (1.0 - e * e) * w * w;
         }
         self.beads[i].ver = self.beads[i].ver.wrapping_add(1);
+        self.sync(i);
         self.counts.side_wall += 1;
         self.predict_pair_side(i);
         self.predict_end(i);
@@ -472,6 +583,7 @@ impl Engine {
             self.rough_wall(i, [if plus { 1.0 } else { -1.0 }, 0.0, 0.0]);
         }
         self.beads[i].ver = self.beads[i].ver.wrapping_add(1);
+        self.sync(i);
         self.losses.end_walls_j += 0.5 * mu * (1.0 - e * e) * w * w;
         self.wall_work_j += impulse * bs.v_m_s;
         if !self.wall_impulse_bins.is_empty() {
@@ -487,10 +599,8 @@ impl Engine {
             Some(big_m) => {
                 self.motion.kick(t, -impulse / big_m);
                 let bs = self.motion.at(t);
-                for k in 0..self.beads.len() {
-                    let steps = if k == i { FULL_STEPS } else { 1 };
-                    self.predict_end_from(k, t, bs, steps, false);
-                }
+                self.kick_repredict(t, bs);
+                self.predict_end_from(i, t, bs, FULL_STEPS, false);
                 self.end_t.rebuild();
             }
             None => {
@@ -508,31 +618,39 @@ impl Engine {
         let mut best = f64::INFINITY;
         let mut partner = u32::MAX;
         let g = self.p.gravity_m_s2;
-        let beads = &self.beads;
-        let mut consider = |j: usize| {
-            if j == i {
-                return;
+        match &self.grid {
+            Some(grid) => {
+                let beads = &self.beads;
+                grid.for_neighbours(i, |j: usize| {
+                    if j == i {
+                        return;
+                    }
+                    // Bead j at t0, relative to bead i (gravity moves both alike).
+                    let b = &beads[j];
+                    let dt = t0 - b.t;
+                    let mut dr = [0.0; 3];
+                    let mut dv = [0.0; 3];
+                    for a in 0..3 {
+                        let v = b.v[a] + g[a] * dt;
+                        dr[a] = b.r[a] + dt * (b.v[a] + 0.5 * g[a] * dt) - bi.r_m[a];
+                        dv[a] = v - bi.v_m_s[a];
+                    }
+                    if let Some(tau) = pair_time(dr, dv, sigma) {
+                        if tau < best {
+                            best = tau;
+                            partner = j as u32;
+                        }
+                    }
+                });
             }
-            // Bead j at t0, relative to bead i (gravity moves both alike).
-            let b = &beads[j];
-            let dt = t0 - b.t;
-            let mut dr = [0.0; 3];
-            let mut dv = [0.0; 3];
-            for a in 0..3 {
-                let v = b.v[a] + g[a] * dt;
-                dr[a] = b.r[a] + dt * (b.v[a] + 0.5 * g[a] * dt) - bi.r_m[a];
-                dv[a] = v - bi.v_m_s[a];
-            }
-            if let Some(tau) = pair_time(dr, dv, sigma) {
-                if tau < best {
+            None => {
+                if let Some((tau, j)) =
+                    all_pairs(&self.soa, &mut self.scratch, i, t0, &bi, g, sigma)
+                {
                     best = tau;
                     partner = j as u32;
                 }
             }
-        };
-        match &self.grid {
-            Some(g) => g.for_neighbours(i, &mut consider),
-            None => (0..self.beads.len()).for_each(&mut consider),
         }
         if let Some(g) = &self.grid {
             if let Some((tau, axis, dir)) = g.transit(i, bi.r_m, bi.v_m_s, self.p.gravity_m_s2) {
@@ -665,4 +783,57 @@ impl Engine {
     pub fn params(&self) -> &Params {
         &self.p
     }
+}
+
+/// The earliest contact of bead `i` (state `bi` at `t0`) with any other
+/// bead: the same arithmetic as [`pair_time`], written without branches over
+/// structure-of-arrays so that the compiler vectorises it. Returns (time
+/// from `t0`, partner).
+#[inline]
+fn all_pairs(
+    s: &Soa,
+    tau: &mut [f64],
+    i: usize,
+    t0: f64,
+    bi: &BeadState,
+    g: [f64; 3],
+    sigma: f64,
+) -> Option<(f64, usize)> {
+    let n = s.t.len();
+    let (rx, ry, rz) = (&s.r[0][..n], &s.r[1][..n], &s.r[2][..n]);
+    let (vx, vy, vz) = (&s.v[0][..n], &s.v[1][..n], &s.v[2][..n]);
+    let tt = &s.t[..n];
+    let tau = &mut tau[..n];
+    let s2 = sigma * sigma;
+    for j in 0..n {
+        let dt = t0 - tt[j];
+        let hx = 0.5 * g[0] * dt;
+        let hy = 0.5 * g[1] * dt;
+        let hz = 0.5 * g[2] * dt;
+        let dx = rx[j] + dt * (vx[j] + hx) - bi.r_m[0];
+        let dy = ry[j] + dt * (vy[j] + hy) - bi.r_m[1];
+        let dz = rz[j] + dt * (vz[j] + hz) - bi.r_m[2];
+        let ux = vx[j] + g[0] * dt - bi.v_m_s[0];
+        let uy = vy[j] + g[1] * dt - bi.v_m_s[1];
+        let uz = vz[j] + g[2] * dt - bi.v_m_s[2];
+        let b = dx * ux + dy * uy + dz * uz;
+        let a = ux * ux + uy * uy + uz * uz;
+        let c = dx * dx + dy * dy + dz * dz - s2;
+        let disc = b * b - a * c;
+        let t = c / (-b + disc.max(0.0).sqrt());
+        let t = if c <= 0.0 { 0.0 } else { t };
+        tau[j] = if b < 0.0 && disc >= 0.0 {
+            t
+        } else {
+            f64::INFINITY
+        };
+    }
+    tau[i] = f64::INFINITY;
+    let mut best: Option<(f64, usize)> = None;
+    for (j, &t) in tau.iter().enumerate() {
+        if t < best.map_or(f64::INFINITY, |b| b.0) {
+            best = Some((t, j));
+        }
+    }
+    best
 }

@@ -400,6 +400,8 @@ struct Recorder {
     external_impulse_x: Vec<f64>,
     check_overlap: bool,
     max_overlap_m: f64,
+    /// Scratch: the beads at the current sample.
+    states: Vec<engine::BeadState>,
 }
 
 impl Recorder {
@@ -422,6 +424,7 @@ impl Recorder {
             external_impulse_x: Vec::with_capacity(n),
             check_overlap: opts.check_overlap,
             max_overlap_m: 0.0,
+            states: Vec::new(),
         }
     }
 
@@ -433,8 +436,9 @@ impl Recorder {
         let bs = e.motion.at(t);
         let n = e.n();
         let (mut sx, mut sv, mut ke, mut pe_g, mut px) = (0.0, 0.0, 0.0, 0.0, 0.0);
-        let states: Vec<_> = e.beads_at(t).collect();
-        for (id, s) in states.iter().enumerate() {
+        self.states.clear();
+        self.states.extend(e.beads_at(t));
+        for (id, s) in self.states.iter().enumerate() {
             sx += s.r_m[0];
             sv += s.v_m_s[0];
             px += m * s.v_m_s[0];
@@ -454,7 +458,7 @@ impl Recorder {
             }
         }
         if self.check_overlap {
-            self.max_overlap_m = self.max_overlap_m.max(overlap(&states, bs.x_m, p));
+            self.max_overlap_m = self.max_overlap_m.max(overlap(&self.states, bs.x_m, p));
         }
         let nf = n.max(1) as f64;
         self.trajectory.push(TrajectoryRow {
