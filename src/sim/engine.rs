@@ -11,7 +11,7 @@
 
 use super::cells::{Grid, MinTree};
 use super::motion::{BoxMotion, BoxState};
-use super::roots::{earliest_wall_root_from, pair_time, rising_root, WallHit};
+use super::roots::{conservative_step, earliest_wall_root_from, pair_time, rising_root, WallHit};
 
 /// Steps of the end-wall search for a bead whose own motion changed.
 const FULL_STEPS: usize = 8;
@@ -287,9 +287,9 @@ impl Engine {
         self.sync(i);
     }
 
-    /// After a kick, one step of the end-wall search for every bead (the
-    /// same arithmetic as `predict_end_from` with one step, branch-free over
-    /// the arrays so that it vectorises): contact now, or a lower bound.
+    /// After a kick, one step of the end-wall search for every bead (what
+    /// `predict_end_from` does with one step, over the arrays of the pair
+    /// search): contact now, or a lower bound.
     /// The tree's inner nodes are left for the caller to rebuild.
     fn kick_repredict(&mut self, t0: f64, bs: BoxState) {
         let n = self.beads.len();
@@ -299,46 +299,14 @@ impl Engine {
         let (cp, cm) = ((gx + a_max).max(0.0), (-gx + a_max).max(0.0));
         let t_max = t0 + self.horizon_s;
         let min_step = 1e-12 * (1.0 + t0.abs());
-        let tol = super::roots::CONTACT_TOL_M;
         let (rx, vx, tt) = (&self.soa.r[0][..n], &self.soa.v[0][..n], &self.soa.t[..n]);
         let out = &mut self.scratch[..n];
-        // One conservative step from (f, f') with f'' <= c; 0 means contact now.
-        #[inline(always)]
-        fn step(f: f64, df: f64, c: f64, tol: f64, min_step: f64) -> f64 {
-            let touching = f >= -tol;
-            let away = if c > 0.0 {
-                (-df / c).max(min_step)
-            } else {
-                f64::INFINITY
-            };
-            let s = (df * df - 2.0 * c * f).max(0.0).sqrt();
-            let free = if c > 0.0 {
-                if df > 0.0 {
-                    -2.0 * f / (df + s)
-                } else {
-                    (s - df) / c
-                }
-            } else if df > 0.0 {
-                -f / df
-            } else {
-                f64::INFINITY
-            };
-            if touching {
-                if df > 0.0 {
-                    0.0
-                } else {
-                    away
-                }
-            } else {
-                free
-            }
-        }
         for k in 0..n {
             let dt = t0 - tt[k];
             let d = rx[k] + dt * (vx[k] + 0.5 * gx * dt) - bs.x_m;
             let w = vx[k] + gx * dt - bs.v_m_s;
-            let sp = step(d - h, w, cp, tol, min_step);
-            let sm = step(-d - h, -w, cm, tol, min_step);
+            let sp = conservative_step(d - h, w, cp, min_step);
+            let sm = conservative_step(-d - h, -w, cm, min_step);
             // Encode: -1 contact on +, -2 contact on -, else the step.
             out[k] = if sp == 0.0 {
                 -1.0
@@ -836,4 +804,76 @@ fn all_pairs(
         }
     }
     best
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    /// The vectorised all-pairs search against the plain per-pair quadratic.
+    #[test]
+    fn all_pairs_matches_pair_time() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        for case in 0..200 {
+            let n = rng.random_range(2..60);
+            let g = [
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                0.0,
+            ];
+            let sigma = 0.01;
+            let mut soa = Soa {
+                r: std::array::from_fn(|_| vec![0.0; n]),
+                v: std::array::from_fn(|_| vec![0.0; n]),
+                t: vec![0.0; n],
+            };
+            for j in 0..n {
+                for a in 0..3 {
+                    soa.r[a][j] = rng.random_range(-0.05..0.05);
+                    soa.v[a][j] = rng.random_range(-1.0..1.0);
+                }
+                soa.t[j] = rng.random_range(0.0..0.01);
+            }
+            let (i, t0) = (rng.random_range(0..n), 0.01);
+            let at = |j: usize| -> ([f64; 3], [f64; 3]) {
+                let dt = t0 - soa.t[j];
+                let r = std::array::from_fn(|a| soa.r[a][j] + dt * (soa.v[a][j] + 0.5 * g[a] * dt));
+                let v = std::array::from_fn(|a| soa.v[a][j] + g[a] * dt);
+                (r, v)
+            };
+            let (ri, vi) = at(i);
+            let bi = BeadState {
+                r_m: ri,
+                v_m_s: vi,
+                w_rad_s: [0.0; 3],
+            };
+            let mut brute: Option<(f64, usize)> = None;
+            for j in (0..n).filter(|&j| j != i) {
+                let (rj, vj) = at(j);
+                let dr = std::array::from_fn(|a| rj[a] - ri[a]);
+                let dv = std::array::from_fn(|a| vj[a] - vi[a]);
+                if let Some(t) = pair_time(dr, dv, sigma) {
+                    if brute.is_none_or(|b| t < b.0) {
+                        brute = Some((t, j));
+                    }
+                }
+            }
+            let mut scratch = vec![0.0; n];
+            let fast = all_pairs(&soa, &mut scratch, i, t0, &bi, g, sigma);
+            match (fast, brute) {
+                (None, None) => {}
+                (Some(f), Some(b)) => {
+                    assert_eq!(f.1, b.1, "case {case}: partner");
+                    assert!(
+                        (f.0 - b.0).abs() <= 1e-15 * (1.0 + b.0),
+                        "case {case}: {} vs {}",
+                        f.0,
+                        b.0
+                    );
+                }
+                other => panic!("case {case}: {other:?}"),
+            }
+        }
+    }
 }

@@ -79,6 +79,34 @@ pub enum WallHit {
 /// 1e-9 m overlap budget, far above the rounding of positions of order 0.1 m.
 pub const CONTACT_TOL_M: f64 = 1e-12;
 
+/// One step of conservative advancement from (f, f') where f'' <= `c`
+/// (c >= 0): 0 when the contact is now (f within [`CONTACT_TOL_M`] of 0 and
+/// rising); otherwise a step that cannot pass a root. For f < 0 that is the
+/// first root of f + f' s + c s^2 / 2. At the wall by rounding but not
+/// approaching, f' stays <= 0 for at least -f'/c; `min_step` keeps such a
+/// search from stalling.
+#[inline(always)]
+pub fn conservative_step(f: f64, df: f64, c: f64, min_step: f64) -> f64 {
+    if f >= -CONTACT_TOL_M {
+        if df > 0.0 {
+            return 0.0;
+        }
+        let away = if c > 0.0 { -df / c } else { f64::INFINITY };
+        away.max(min_step)
+    } else if c > 0.0 {
+        let s = (df * df - 2.0 * c * f).sqrt();
+        if df > 0.0 {
+            -2.0 * f / (df + s)
+        } else {
+            (s - df) / c
+        }
+    } else if df > 0.0 {
+        -f / df
+    } else {
+        f64::INFINITY
+    }
+}
+
 /// Earliest time in [t0, t_max] at which f reaches 0 while rising, where
 /// `eval(t)` returns (f, f') and f'' <= `c_bound` everywhere. At most
 /// `max_steps` steps; if none lands, returns the time reached (a lower bound).
@@ -108,31 +136,11 @@ pub fn earliest_wall_root_from<F: Fn(f64) -> (f64, f64)>(
     let mut t = t0;
     for step in 0..max_steps {
         let (f, df) = if step == 0 { at_t0 } else { eval(t) };
-        if f >= -CONTACT_TOL_M {
-            if df > 0.0 {
-                return WallHit::At(t);
-            }
-            // At the wall (by rounding) but not approaching: f' stays <= 0
-            // for at least -f'/C, so nothing can happen before then.
-            let step = if c > 0.0 { -df / c } else { f64::INFINITY };
-            t += step.max(1e-12 * (1.0 + t.abs()));
-        } else {
-            // f < 0: first root of f + f' s + C s^2 / 2.
-            let step = if c > 0.0 {
-                let disc = df * df - 2.0 * c * f;
-                let s = disc.sqrt();
-                if df > 0.0 {
-                    -2.0 * f / (df + s)
-                } else {
-                    (s - df) / c
-                }
-            } else if df > 0.0 {
-                -f / df
-            } else {
-                f64::INFINITY
-            };
-            t += step;
+        let s = conservative_step(f, df, c, 1e-12 * (1.0 + t.abs()));
+        if s == 0.0 {
+            return WallHit::At(t);
         }
+        t += s;
         if t >= t_max {
             return WallHit::NotBefore(t_max);
         }
