@@ -63,21 +63,9 @@ fn score_frames(frames: &[(GrayFrame, Scene)], ho: &HoughOptions) -> Score {
         let found: Vec<Circle> = detect_circles(f, ho)
             .unwrap()
             .iter()
-            .map(|d| Circle {
-                x_px: d.x_px,
-                y_px: d.y_px,
-                r_px: d.r_px,
-            })
+            .map(Circle::from)
             .collect();
-        let truth: Vec<Circle> = sc
-            .discs
-            .iter()
-            .map(|d| Circle {
-                x_px: d.x_px,
-                y_px: d.y_px,
-                r_px: d.r_px,
-            })
-            .collect();
+        let truth: Vec<Circle> = sc.discs.iter().map(Circle::from).collect();
         s.add(&score_circles(&found, &truth, 0.5));
     }
     s

@@ -60,21 +60,9 @@ fn run_class(scenes: &[Scene], fo: &FrameOptions, ho: &HoughOptions) -> Score {
         let found: Vec<Circle> = detect_circles(&f, ho)
             .unwrap()
             .iter()
-            .map(|d| Circle {
-                x_px: d.x_px,
-                y_px: d.y_px,
-                r_px: d.r_px,
-            })
+            .map(Circle::from)
             .collect();
-        let truth: Vec<Circle> = s
-            .discs
-            .iter()
-            .map(|d| Circle {
-                x_px: d.x_px,
-                y_px: d.y_px,
-                r_px: d.r_px,
-            })
-            .collect();
+        let truth: Vec<Circle> = s.discs.iter().map(Circle::from).collect();
         total.add(&score_circles(&found, &truth, 0.5));
     }
     eprintln!(
@@ -278,23 +266,8 @@ fn half_hidden_and_bright_discs() {
         let f = render_frame(&s, &fo, 0).unwrap();
         let found = detect_circles(&f, &HoughOptions::fixed(12.0)).unwrap();
         assert!(found.iter().all(|d| d.polarity == pol));
-        let fc: Vec<Circle> = found
-            .iter()
-            .map(|d| Circle {
-                x_px: d.x_px,
-                y_px: d.y_px,
-                r_px: d.r_px,
-            })
-            .collect();
-        let truth: Vec<Circle> = s
-            .discs
-            .iter()
-            .map(|d| Circle {
-                x_px: d.x_px,
-                y_px: d.y_px,
-                r_px: d.r_px,
-            })
-            .collect();
+        let fc: Vec<Circle> = found.iter().map(Circle::from).collect();
+        let truth: Vec<Circle> = s.discs.iter().map(Circle::from).collect();
         let sc = score_circles(&fc, &truth, 0.5);
         eprintln!(
             "half hidden {pol:?}: recall {} precision {} rms {}",

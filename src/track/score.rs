@@ -96,6 +96,26 @@ pub struct Circle {
     pub r_px: f64,
 }
 
+impl From<&crate::track::Detection> for Circle {
+    fn from(d: &crate::track::Detection) -> Self {
+        Circle {
+            x_px: d.x_px,
+            y_px: d.y_px,
+            r_px: d.r_px,
+        }
+    }
+}
+
+impl From<&crate::render::frames::Disc> for Circle {
+    fn from(d: &crate::render::frames::Disc) -> Self {
+        Circle {
+            x_px: d.x_px,
+            y_px: d.y_px,
+            r_px: d.r_px,
+        }
+    }
+}
+
 /// Matching counts and errors, summed over frames with [`Score::add`].
 #[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
 pub struct Score {
