@@ -9,12 +9,14 @@
 //! * [`track`]: the gradient Hough circle detector, box finder and linker;
 //! * [`power`]: dissipated power from force and acceleration records (FFT);
 //! * [`friction`]: effective friction from the decay of the oscillation;
+//! * [`diagnose`]: what the simulation gets wrong, and why (free decay and shaker);
 //! * [`predict`]: the seeds' closed-form design formulas;
 //! * [`io`]: CSV tables and atomic output files; [`plot`]: PNG/SVG figures.
 //!
 //! Units are SI and in every name (`dt_s`, `radius_px`, `force_n`).
 
 pub mod config;
+pub mod diagnose;
 pub mod error;
 pub mod friction;
 pub mod io;

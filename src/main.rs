@@ -28,6 +28,8 @@ enum Command {
     Power(cli::power::Cmd),
     /// Fit the effective friction from a free-decay trajectory.
     FitFriction(cli::fit_friction::Cmd),
+    /// What the simulation gets wrong: name the cause, extend the model, measure the gain.
+    Diagnose(cli::diagnose::Cmd),
     /// Closed-form design predictions of the seeds.
     Predict(cli::predict::Cmd),
 }
@@ -54,6 +56,7 @@ fn main() -> ExitCode {
         Command::Power(a) => cli::power::run(a),
         Command::FitFriction(a) => cli::fit_friction::run(a),
         Command::Predict(a) => cli::predict::run(a),
+        Command::Diagnose(a) => cli::diagnose::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

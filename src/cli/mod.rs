@@ -1,6 +1,8 @@
 //! The binary's argument parsing: one module per subcommand, each calling one
 //! library function and printing its result.
 
+pub mod diagnose;
+pub mod diagnose_shaker;
 pub mod experiment;
 pub mod fit_friction;
 pub mod power;

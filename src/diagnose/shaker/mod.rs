@@ -1,0 +1,1 @@
+//! Shaker-test diagnosis (issue 7): placeholder, being built.
