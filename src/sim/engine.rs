@@ -13,6 +13,12 @@ use super::cells::{Grid, MinTree};
 use super::motion::{BoxMotion, BoxState};
 use super::roots::{conservative_step, earliest_wall_root_from, pair_time, rising_root, WallHit};
 
+
+/// Below this normal approach speed a contact is resting, not colliding (m/s).
+pub const ZENO_BELOW_M_S: f64 = 1e-6;
+/// The separation speed a resting contact is given (m/s).
+pub const ZENO_SEPARATION_M_S: f64 = 1e-3;
+
 /// Steps of the end-wall search for a bead whose own motion changed.
 const FULL_STEPS: usize = 8;
 use std::cmp::Ordering;
@@ -414,8 +420,14 @@ impl Engine {
         true
     }
 
+    /// The restitution of a collision at normal approach speed `w`; for a
+    /// resting contact (w < [`ZENO_BELOW_M_S`]) the value that makes the
+    /// contact separate at [`ZENO_SEPARATION_M_S`] (see the module docs).
     #[inline]
     fn restitution(&self, e: f64, w: f64) -> f64 {
+        if w < ZENO_BELOW_M_S {
+            return ZENO_SEPARATION_M_S / w;
+        }
         if w < self.p.elastic_below_m_s {
             return 1.0;
         }

@@ -21,6 +21,13 @@
 //! The layer then chatters at about that speed; its kinetic energy, m v^2 / 2
 //! per bead, is ~1e-6 of the energies that matter, and the tests show the
 //! decay does not depend on the threshold over a decade.
+//! An elastic collision does not end a *resting* contact, though: a bead that
+//! reaches a wall (or bead) at a numerically zero speed (below
+//! `ZENO_BELOW_M_S` = 1 um/s, e.g. after a three-body collision) while the
+//! wall accelerates into it would bounce at that speed, billions of times per
+//! second (a Zeno sequence). Such a contact separates at `ZENO_SEPARATION_M_S`
+//! = 1 mm/s instead; the energy this adds (m (1 mm/s)^2 / 2 per event) is
+//! booked as a negative loss of its class, so the energy balance stays exact.
 //!
 //! **Parameters.** The `bannerman2011` preset follows the seed's table:
 //! M / (N m) = 434 / (37 x 4.04) = 2.90 (DynamO's default set-up gives 2.93).
