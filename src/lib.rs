@@ -11,7 +11,8 @@
 //! * [`friction`]: effective friction from the decay of the oscillation;
 //! * [`diagnose`]: what the simulation gets wrong, and why (free decay and shaker);
 //! * [`predict`]: the seeds' closed-form design formulas;
-//! * [`io`]: CSV tables and atomic output files; [`plot`]: PNG/SVG figures.
+//! * [`io`]: CSV tables and atomic output files; [`plot`]: PNG/SVG figures;
+//! * [`shard`]: `--shard I/N` splits of batch commands and `gdamp merge`.
 //!
 //! Units are SI and in every name (`dt_s`, `radius_px`, `force_n`).
 
@@ -25,6 +26,7 @@ pub mod power;
 pub mod predict;
 pub mod progress;
 pub mod render;
+pub mod shard;
 pub mod sim;
 pub mod track;
 

@@ -32,6 +32,8 @@ enum Command {
     Diagnose(cli::diagnose::Cmd),
     /// Closed-form design predictions of the seeds.
     Predict(cli::predict::Cmd),
+    /// Join the tables of `--shard I/N` runs into the one an unsharded run writes.
+    Merge(cli::merge::Cmd),
 }
 
 /// An error that carries its own exit status (e.g. a batch where some failed).
@@ -57,6 +59,7 @@ fn main() -> ExitCode {
         Command::FitFriction(a) => cli::fit_friction::run(a),
         Command::Predict(a) => cli::predict::run(a),
         Command::Diagnose(a) => cli::diagnose::run(a),
+        Command::Merge(a) => cli::merge::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -5,6 +5,7 @@ pub mod diagnose;
 pub mod diagnose_shaker;
 pub mod experiment;
 pub mod fit_friction;
+pub mod merge;
 pub mod power;
 pub mod predict;
 pub mod preset;

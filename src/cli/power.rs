@@ -53,6 +53,10 @@ pub struct Cmd {
     /// Where --batch writes map.csv and map.png (default: DIR).
     #[arg(long, value_name = "DIR", requires = "batch")]
     pub out: Option<PathBuf>,
+    /// With --batch: analyse only share I of N (0-based) of the sorted recordings, writing
+    /// map.shard-I-of-N.csv; `gdamp merge OUT/map.csv` joins the shares.
+    #[arg(long, value_name = "I/N", requires = "batch")]
+    pub shard: Option<gdamp::shard::Shard>,
     /// Print one JSON object on stdout.
     #[arg(long)]
     pub json: bool,
@@ -78,6 +82,7 @@ pub fn run(args: Cmd) -> anyhow::Result<()> {
                 power: opts,
                 progress: true,
                 out_dir: args.out.clone(),
+                shard: args.shard,
             },
         )?;
         for r in &report.rows {
@@ -106,6 +111,8 @@ pub fn run(args: Cmd) -> anyhow::Result<()> {
             super::print_json(&serde_json::json!({
                 "recordings": report.rows.len(),
                 "failed": report.failed,
+                "shard": report.shard.map(|s| s.to_string()),
+                "recordings_total": report.recordings_total,
                 "map_csv": report.map_csv,
                 "map_plot": report.map_plot,
                 "rows": rows,

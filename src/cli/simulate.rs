@@ -58,6 +58,10 @@ pub struct Cmd {
     /// A stray tone on the force channel (the cooling fan): FREQ_HZ,AMPLITUDE_N.
     #[arg(long, value_name = "HZ,N", help_heading = "Shaker sensors")]
     pub force_tone: Option<String>,
+    /// With a scan: run only share I of N (0-based) of the scan's values, writing
+    /// scan.shard-I-of-N.csv (or amplitude_scan.shard-I-of-N.csv); `gdamp merge` joins the shares.
+    #[arg(long, value_name = "I/N")]
+    pub shard: Option<gdamp::shard::Shard>,
     /// Runs per box length in a scan (different seeds), averaged.
     #[arg(long, value_name = "N", default_value_t = 4)]
     pub ensemble: usize,
@@ -114,6 +118,15 @@ pub fn run(args: Cmd) -> anyhow::Result<()> {
         s.force.tone_amplitude = parts[1];
     }
     exp.validate()?;
+    if args.shard.is_some() && args.scan_amplitude_m.is_none() && args.scan_box_length_m.is_none()
+    {
+        anyhow::bail!("--shard splits a scan: give --scan-box-length-m or --scan-amplitude-m");
+    }
+    // the scan's values, their names in shard manifests, and what else shapes the table
+    let split = |command: &str, values: &[f64], settings: String| {
+        let items = values.iter().map(|v| v.to_string()).collect();
+        gdamp::shard::Split::new(args.shard, command, items, &settings)
+    };
     if let Some(spec) = &args.scan_amplitude_m {
         let amps = sim::scan::parse_range(spec).context("--scan-amplitude-m")?;
         let out = args
@@ -124,8 +137,9 @@ pub fn run(args: Cmd) -> anyhow::Result<()> {
             let r = gdamp::power::measure_shaker_record(rec, &exp)?;
             Ok((r.power_w, r.efficiency))
         };
-        let scan = sim::scan::scan_amplitude(&exp, &amps, true, &measure)?;
-        sim::scan::write_amplitude_scan(&scan, &out)?;
+        let split = split("simulate --scan-amplitude-m", &amps, format!("{exp:?}"));
+        let scan = sim::scan::scan_amplitude(&exp, split.select(&amps), true, &measure)?;
+        sim::scan::write_amplitude_scan_split(&scan, &out, &split)?;
         if args.json {
             super::print_json(&scan)?;
         } else {
@@ -137,15 +151,20 @@ pub fn run(args: Cmd) -> anyhow::Result<()> {
     if let Some(spec) = &args.scan_box_length_m {
         let lengths = sim::scan::parse_range(spec).context("--scan-box-length-m")?;
         let out = args.out.clone().unwrap_or_else(|| PathBuf::from("scan"));
+        let split = split(
+            "simulate --scan-box-length-m",
+            &lengths,
+            format!("{exp:?} ensemble {}", args.ensemble),
+        );
         let result = sim::scan::scan_box_length(
             &exp,
-            &lengths,
+            split.select(&lengths),
             &sim::scan::ScanOptions {
                 ensemble: args.ensemble,
                 progress: true,
             },
         )?;
-        sim::scan::write_scan(&result, &out)?;
+        sim::scan::write_scan_split(&result, &out, &split)?;
         if args.json {
             super::print_json(&result)?;
         } else {

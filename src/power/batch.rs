@@ -13,6 +13,11 @@
 //! order whatever the thread count. A recording that fails is reported with
 //! its reason and the batch goes on. Outputs (`map.csv`, `map.png`) are
 //! written atomically.
+//!
+//! With [`BatchOptions::shard`] set to share `I/N`, only that contiguous block
+//! of the sorted subfolders is analysed, and the table and plot are written as
+//! `map.shard-I-of-N.csv` (with its manifest) and `map.shard-I-of-N.png`;
+//! [`crate::shard::merge_shards`] joins the tables into `map.csv`.
 
 use super::{estimate_power, read_recording, PowerOptions, PowerReport};
 use crate::error::{Error, Result};
@@ -32,6 +37,8 @@ pub struct BatchOptions {
     pub progress: bool,
     /// Folder for map.csv and map.png (default: the batch folder).
     pub out_dir: Option<PathBuf>,
+    /// Analyse only this share of the sorted subfolders (see [`crate::shard`]).
+    pub shard: Option<crate::shard::Shard>,
 }
 
 /// The optional `meta.toml` of a recording.
@@ -70,12 +77,17 @@ pub struct BatchReport {
     pub map_csv: PathBuf,
     /// The plot written.
     pub map_plot: PathBuf,
+    /// The share analysed, when sharded.
+    pub shard: Option<crate::shard::Shard>,
+    /// Recordings in the whole batch (all shards).
+    pub recordings_total: usize,
 }
 
 /// The header of map.csv.
 pub const MAP_HEADER: &str = "drive_hz,gamma,power_w,energy_per_cycle_j,efficiency,power_std_w,displacement_amplitude_m,velocity_amplitude_m_s,cycles_used,particle_mass_kg,nominal_freq_hz,nominal_amplitude_m,recording,status,error";
 
-/// Analyses every recording under `dir` and writes map.csv and map.png.
+/// Analyses every recording under `dir` (or its share, with
+/// [`BatchOptions::shard`]) and writes map.csv and map.png.
 ///
 /// Errors only when `dir` cannot be listed or the outputs cannot be written;
 /// failures of single recordings are in the rows.
@@ -93,8 +105,16 @@ pub fn analyse_batch(dir: &Path, opts: &BatchOptions) -> Result<BatchReport> {
             "no recordings: expected subfolders holding force.csv and accel.csv",
         ));
     }
+    let names: Vec<String> = subdirs.iter().map(|p| recording_name(p)).collect();
+    let split = crate::shard::Split::new(
+        opts.shard,
+        "power --batch",
+        names,
+        &format!("{:?}", opts.power),
+    );
+    let mine = split.select(&subdirs);
     let bar = if opts.progress {
-        let b = indicatif::ProgressBar::new(subdirs.len() as u64);
+        let b = indicatif::ProgressBar::new(mine.len() as u64);
         b.set_style(
             indicatif::ProgressStyle::with_template(
                 "{bar:40} {pos}/{len} recordings {elapsed_precise}",
@@ -105,7 +125,7 @@ pub fn analyse_batch(dir: &Path, opts: &BatchOptions) -> Result<BatchReport> {
     } else {
         indicatif::ProgressBar::hidden()
     };
-    let rows: Vec<BatchRow> = subdirs
+    let rows: Vec<BatchRow> = mine
         .par_iter()
         .map(|sub| {
             let row = analyse_one(sub, &opts.power);
@@ -116,9 +136,8 @@ pub fn analyse_batch(dir: &Path, opts: &BatchOptions) -> Result<BatchReport> {
     bar.finish_and_clear();
     let out = opts.out_dir.clone().unwrap_or_else(|| dir.to_path_buf());
     crate::io::create_dir(&out)?;
-    let map_csv = out.join("map.csv");
-    crate::io::write_atomic(&map_csv, map_text(&rows).as_bytes())?;
-    let map_plot = out.join("map.png");
+    let map_csv = split.write_table(&out.join("map.csv"), &map_text(&rows))?;
+    let map_plot = split.table_path(&out.join("map.png"));
     crate::plot::save(&map_plot, 900, 700, &MapFigure { rows: &rows })?;
     let failed = rows.iter().filter(|r| r.error.is_some()).count();
     Ok(BatchReport {
@@ -126,14 +145,19 @@ pub fn analyse_batch(dir: &Path, opts: &BatchOptions) -> Result<BatchReport> {
         failed,
         map_csv,
         map_plot,
+        shard: opts.shard,
+        recordings_total: subdirs.len(),
     })
 }
 
-fn analyse_one(sub: &Path, base: &PowerOptions) -> BatchRow {
-    let recording = sub
-        .file_name()
+fn recording_name(sub: &Path) -> String {
+    sub.file_name()
         .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
+        .unwrap_or_default()
+}
+
+fn analyse_one(sub: &Path, base: &PowerOptions) -> BatchRow {
+    let recording = recording_name(sub);
     let mut meta = Meta::default();
     let result = (|| -> Result<PowerReport> {
         let meta_path = sub.join("meta.toml");

@@ -1,10 +1,17 @@
 //! Scans over box length (seed 000 Fig. 8): the time to dissipate 95 % of
 //! the initial energy against L, each length averaged over an ensemble of
 //! initial arrangements, run in parallel with rayon.
+//!
+//! Each point of a scan is independent of the others (an ensemble member's
+//! seed depends on its member number only), so a scan can be split with
+//! `--shard I/N` ([`crate::shard`]): scan the shard's block of the values
+//! and write the table with [`write_scan_split`] or
+//! [`write_amplitude_scan_split`]; `gdamp merge` joins the shards.
 
 use super::{simulate, SimOptions};
 use crate::config::Experiment;
 use crate::error::{Error, Result};
+use crate::shard::Split;
 use rayon::prelude::*;
 use serde::Serialize;
 use std::path::Path;
@@ -202,8 +209,32 @@ impl ScanResult {
     }
 }
 
+/// The rows of numbers under `header` as CSV text, formatted as
+/// [`super::output::write_csv`] writes them.
+fn csv_text<const N: usize>(header: &str, rows: impl Iterator<Item = [f64; N]>) -> String {
+    use std::fmt::Write as _;
+    let mut text = format!("{header}\n");
+    for row in rows {
+        for (i, v) in row.iter().enumerate() {
+            if i > 0 {
+                text.push(',');
+            }
+            let _ = write!(text, "{v}");
+        }
+        text.push('\n');
+    }
+    text
+}
+
 /// Writes `scan.csv` and `scan.png` into `dir`.
 pub fn write_scan(result: &ScanResult, dir: &Path) -> Result<()> {
+    let items = result.points.iter().map(|p| p.box_length_m.to_string()).collect();
+    write_scan_split(result, dir, &Split::new(None, "", items, ""))
+}
+
+/// Writes `scan.csv` and `scan.png` into `dir`, or their shard's versions
+/// (`scan.shard-I-of-N.csv` with its manifest) when `split` is sharded.
+pub fn write_scan_split(result: &ScanResult, dir: &Path, split: &Split) -> Result<()> {
     crate::io::create_dir(dir)?;
     let rows = result.points.iter().map(|p| {
         [
@@ -214,10 +245,12 @@ pub fn write_scan(result: &ScanResult, dir: &Path) -> Result<()> {
             p.members as f64,
         ]
     });
-    super::output::write_csv(
+    split.write_table(
         &dir.join("scan.csv"),
-        "box_length_m,t_loss_95_s,t_loss_95_std_s,reached,members",
-        rows,
+        &csv_text(
+            "box_length_m,t_loss_95_s,t_loss_95_std_s,reached,members",
+            rows,
+        ),
     )?;
     let pts: Vec<(f64, f64)> = result
         .points
@@ -247,7 +280,7 @@ pub fn write_scan(result: &ScanResult, dir: &Path) -> Result<()> {
         series,
         markers: true,
     };
-    crate::plot::save(dir.join("scan.png"), 800, 500, &chart)
+    crate::plot::save(split.table_path(&dir.join("scan.png")), 800, 500, &chart)
 }
 
 /// One amplitude of a shaker scan.
@@ -364,9 +397,15 @@ impl AmplitudeScan {
 
 /// Writes `amplitude_scan.csv` and `amplitude_scan.png` into `dir`.
 pub fn write_amplitude_scan(scan: &AmplitudeScan, dir: &Path) -> Result<()> {
+    let items = scan.points.iter().map(|p| p.amplitude_m.to_string()).collect();
+    write_amplitude_scan_split(scan, dir, &Split::new(None, "", items, ""))
+}
+
+/// Writes `amplitude_scan.csv` and `.png` into `dir`, or their shard's
+/// versions (`amplitude_scan.shard-I-of-N.csv` with its manifest).
+pub fn write_amplitude_scan_split(scan: &AmplitudeScan, dir: &Path, split: &Split) -> Result<()> {
     crate::io::create_dir(dir)?;
-    super::output::write_csv(
-        &dir.join("amplitude_scan.csv"),
+    let text = csv_text(
         "amplitude_m,gamma,efficiency_truth,efficiency_measured,power_truth_w,power_measured_w",
         scan.points.iter().map(|p| {
             [
@@ -378,7 +417,8 @@ pub fn write_amplitude_scan(scan: &AmplitudeScan, dir: &Path) -> Result<()> {
                 p.power_measured_w.unwrap_or(f64::NAN),
             ]
         }),
-    )?;
+    );
+    split.write_table(&dir.join("amplitude_scan.csv"), &text)?;
     let truth: Vec<(f64, f64)> = scan
         .points
         .iter()
@@ -403,5 +443,10 @@ pub fn write_amplitude_scan(scan: &AmplitudeScan, dir: &Path) -> Result<()> {
         ],
         markers: true,
     };
-    crate::plot::save(dir.join("amplitude_scan.png"), 800, 500, &chart)
+    crate::plot::save(
+        split.table_path(&dir.join("amplitude_scan.png")),
+        800,
+        500,
+        &chart,
+    )
 }
