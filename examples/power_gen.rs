@@ -2,8 +2,8 @@
 //! and memory checks: a drive x = X sin(w t), a force of viscous + impact
 //! pulses + enclosure inertia, 1 % noise, a DC offset and a 2 % drift.
 //!
-//! cargo run --release --example power_gen -- OUT_DIR [SAMPLES] [SAMPLE_HZ] [DRIVE_HZ]
-//! (defaults: 200000 samples at 40000 Hz, 23.7 Hz). 24000000 samples = 10 minutes.
+//! cargo run --release --example power_gen -- [OUT_DIR] [SAMPLES] [SAMPLE_HZ] [DRIVE_HZ]
+//! (defaults: target/power_gen, 200000 samples at 40000 Hz, 23.7 Hz). 24000000 samples = 10 minutes.
 
 use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};
@@ -12,10 +12,7 @@ use std::io::Write;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
-    let out = std::path::PathBuf::from(
-        args.get(1)
-            .ok_or("usage: power_gen OUT_DIR [SAMPLES] [SAMPLE_HZ] [DRIVE_HZ]")?,
-    );
+    let out = std::path::PathBuf::from(args.get(1).map_or("target/power_gen", String::as_str));
     let n: usize = args
         .get(2)
         .map(|s| s.parse())
