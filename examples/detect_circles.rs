@@ -17,7 +17,11 @@ use std::path::PathBuf;
 /// Renders three dark discs at known sub-pixel positions and detects them.
 fn synthetic() -> anyhow::Result<()> {
     use gdamp::render::frames::{render_frame, Disc, FrameOptions, Scene};
-    let truth = [(60.3, 50.7, 14.0), (140.0, 80.25, 16.0), (220.6, 45.4, 15.0)];
+    let truth = [
+        (60.3, 50.7, 14.0),
+        (140.0, 80.25, 16.0),
+        (220.6, 45.4, 15.0),
+    ];
     let scene = Scene {
         width: 280,
         height: 130,
@@ -26,7 +30,11 @@ fn synthetic() -> anyhow::Result<()> {
     };
     let frame = render_frame(&scene, &FrameOptions::default(), 0)?;
     let found = detect_circles(&frame, &HoughOptions::range(12.0, 18.0))?;
-    println!("synthetic 280x130 px frame, {} discs: {} found", truth.len(), found.len());
+    println!(
+        "synthetic 280x130 px frame, {} discs: {} found",
+        truth.len(),
+        found.len()
+    );
     println!("true x_px,y_px,r_px -> found x_px,y_px,r_px (error px)");
     for &(x, y, r) in &truth {
         let near = found.iter().min_by(|a, b| {

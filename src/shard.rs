@@ -80,9 +80,7 @@ impl Shard {
             };
             return Err(Error::param(
                 "shard",
-                format!(
-                    "expected 0 <= I < N in I/N, got {index}/{count}{hint}"
-                ),
+                format!("expected 0 <= I < N in I/N, got {index}/{count}{hint}"),
             ));
         }
         Ok(Shard { index, count })
@@ -473,9 +471,8 @@ struct ShardRead {
 
 fn read_shard(table: &Path) -> Result<ShardRead> {
     let (stem, _) = stem_ext(table);
-    let (_, i, n) = parse_shard_stem(&stem).ok_or_else(|| {
-        Error::file(table, "not a shard table: expected NAME.shard-I-of-N.EXT")
-    })?;
+    let (_, i, n) = parse_shard_stem(&stem)
+        .ok_or_else(|| Error::file(table, "not a shard table: expected NAME.shard-I-of-N.EXT"))?;
     let manifest_path = table.with_file_name(format!("{stem}.json"));
     let text = std::fs::read_to_string(&manifest_path).map_err(|e| {
         Error::file(
@@ -739,8 +736,14 @@ mod tests {
 
     #[test]
     fn parses_and_rejects_specs() {
-        assert_eq!("0/1".parse::<Shard>().unwrap(), Shard { index: 0, count: 1 });
-        assert_eq!(" 3 / 4 ".parse::<Shard>().unwrap(), Shard { index: 3, count: 4 });
+        assert_eq!(
+            "0/1".parse::<Shard>().unwrap(),
+            Shard { index: 0, count: 1 }
+        );
+        assert_eq!(
+            " 3 / 4 ".parse::<Shard>().unwrap(),
+            Shard { index: 3, count: 4 }
+        );
         for bad in ["", "1", "a/b", "1/", "/3", "-1/3", "1/3/4", "1.0/3", "1,3"] {
             let e = bad.parse::<Shard>().unwrap_err().to_string();
             assert!(e.contains("expected I/N"), "{bad}: {e}");

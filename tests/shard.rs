@@ -61,7 +61,11 @@ fn write_recording(dir: &Path, fd: f64, mass_kg: Option<f64>) {
 fn power_batch(root: &Path) -> PathBuf {
     let dir = root.join("recordings");
     for (k, fd) in [25.0, 40.0, 30.0, 55.0, 35.0, 45.0].iter().enumerate() {
-        write_recording(&dir.join(format!("r{k}_{fd}hz")), *fd, (k % 2 == 0).then_some(0.02));
+        write_recording(
+            &dir.join(format!("r{k}_{fd}hz")),
+            *fd,
+            (k % 2 == 0).then_some(0.02),
+        );
     }
     let bad = dir.join("r3b_broken");
     std::fs::create_dir_all(&bad).unwrap();
@@ -89,7 +93,14 @@ fn power_batch_shards_merge_to_the_single_run_byte_for_byte() {
     for i in 0..3 {
         let spec = format!("{i}/3");
         let o = gdamp(&[
-            "power", "--batch", s(&dir), "--out", s(&shards), "--shard", &spec, "--json",
+            "power",
+            "--batch",
+            s(&dir),
+            "--out",
+            s(&shards),
+            "--shard",
+            &spec,
+            "--json",
         ]);
         let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("one JSON object");
         assert_eq!(v["shard"], spec.as_str());
@@ -98,7 +109,12 @@ fn power_batch_shards_merge_to_the_single_run_byte_for_byte() {
         // one (r3b_broken, 5th) is in shard 2
         let n = v["recordings"].as_u64().unwrap();
         assert_eq!(n, [2, 2, 3][i]);
-        assert_eq!(o.status.code(), Some(if i == 2 { 1 } else { 0 }), "{}", stderr(&o));
+        assert_eq!(
+            o.status.code(),
+            Some(if i == 2 { 1 } else { 0 }),
+            "{}",
+            stderr(&o)
+        );
         rows += n;
         assert!(shards.join(format!("map.shard-{i}-of-3.json")).exists());
         assert!(shards.join(format!("map.shard-{i}-of-3.png")).exists());
@@ -108,8 +124,15 @@ fn power_batch_shards_merge_to_the_single_run_byte_for_byte() {
     let o = gdamp(&["merge", s(&shards.join("map.csv")), "--json"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("one JSON object");
-    assert_eq!((v["shards"].as_u64(), v["rows"].as_u64()), (Some(3), Some(7)));
-    assert_eq!(read(&shards.join("map.csv")), want, "merged map.csv differs");
+    assert_eq!(
+        (v["shards"].as_u64(), v["rows"].as_u64()),
+        (Some(3), Some(7))
+    );
+    assert_eq!(
+        read(&shards.join("map.csv")),
+        want,
+        "merged map.csv differs"
+    );
 
     // shards named one by one, in any order, into another file
     let other = tmp.path().join("elsewhere/map.csv");
@@ -129,8 +152,17 @@ fn box_length_and_amplitude_scans_merge_to_the_single_run() {
     let tmp = tempfile::tempdir().unwrap();
     let scan = |out: &Path, shard: Option<&str>| {
         let mut a = vec![
-            "simulate", "--preset", "bannerman2011", "--scan-box-length-m", "0.06:0.12:0.01",
-            "--duration-s", "6", "--ensemble", "2", "--out", s(out),
+            "simulate",
+            "--preset",
+            "bannerman2011",
+            "--scan-box-length-m",
+            "0.06:0.12:0.01",
+            "--duration-s",
+            "6",
+            "--ensemble",
+            "2",
+            "--out",
+            s(out),
         ];
         if let Some(sh) = shard {
             a.extend(["--shard", sh]);
@@ -148,14 +180,24 @@ fn box_length_and_amplitude_scans_merge_to_the_single_run() {
     assert!(o.status.success(), "{}", stderr(&o));
     let want = read(&single.join("scan.csv"));
     // the scan reached 95 % at some lengths, so the rows hold real times
-    assert!(String::from_utf8_lossy(&want).lines().skip(1).any(|l| !l.contains("NaN")));
+    assert!(String::from_utf8_lossy(&want)
+        .lines()
+        .skip(1)
+        .any(|l| !l.contains("NaN")));
     assert_eq!(read(&shards.join("scan.csv")), want);
 
     // 3 amplitudes over 4 shards: one shard is empty and still needed
     let amp = |out: &Path, shard: Option<&str>| {
         let mut a = vec![
-            "simulate", "--preset", "sack2013", "--scan-amplitude-m", "0.02:0.03:0.005",
-            "--duration-s", "3", "--out", s(out),
+            "simulate",
+            "--preset",
+            "sack2013",
+            "--scan-amplitude-m",
+            "0.02:0.03:0.005",
+            "--duration-s",
+            "3",
+            "--out",
+            s(out),
         ];
         if let Some(sh) = shard {
             a.extend(["--shard", sh]);
@@ -176,7 +218,13 @@ fn box_length_and_amplitude_scans_merge_to_the_single_run() {
     )
     .unwrap();
     let o = gdamp(&["merge", s(&shards.join("amplitude_scan.csv"))]);
-    assert_bad(&o, &["missing 1 of 4 shards: 0", "amplitude_scan.shard-0-of-4.csv"]);
+    assert_bad(
+        &o,
+        &[
+            "missing 1 of 4 shards: 0",
+            "amplitude_scan.shard-0-of-4.csv",
+        ],
+    );
     std::fs::rename(
         tmp.path().join("aside.csv"),
         shards.join("amplitude_scan.shard-0-of-4.csv"),
@@ -212,12 +260,23 @@ fn write_frames(dir: &Path, n: usize, shift_px: f64) {
 fn track_over_folders_shards_and_merges_like_one_run() {
     let tmp = tempfile::tempdir().unwrap();
     let names = ["cam_d", "cam_a", "cam_c", "cam_b"];
-    let folders: Vec<PathBuf> = names.iter().map(|n| tmp.path().join("in").join(n)).collect();
+    let folders: Vec<PathBuf> = names
+        .iter()
+        .map(|n| tmp.path().join("in").join(n))
+        .collect();
     for (k, f) in folders.iter().enumerate() {
         write_frames(f, 4, k as f64);
     }
     let track = |out: &Path, dirs: &[PathBuf], shard: Option<&str>| {
-        let mut a = vec!["track", "--out", s(out), "--fps", "100", "--scale-m-per-px", "0.001"];
+        let mut a = vec![
+            "track",
+            "--out",
+            s(out),
+            "--fps",
+            "100",
+            "--scale-m-per-px",
+            "0.001",
+        ];
         a.extend(["--radius-px", "10", "--no-box"]);
         a.extend(dirs.iter().map(|d| s(d)));
         if let Some(sh) = shard {
@@ -230,7 +289,10 @@ fn track_over_folders_shards_and_merges_like_one_run() {
     track(&single, &folders, None);
     let table = String::from_utf8(read(&single.join("folders.csv"))).unwrap();
     let lines: Vec<&str> = table.lines().collect();
-    assert_eq!(lines[0], "folder,frames,frames_failed,detections,tracks,frames_with_box,status,error");
+    assert_eq!(
+        lines[0],
+        "folder,frames,frames_failed,detections,tracks,frames_with_box,status,error"
+    );
     // sorted by folder name, 4 frames of 2 discs each
     assert_eq!(lines[1], "cam_a,4,0,8,2,0,ok,");
     assert!(lines[4].starts_with("cam_d,4,0,8,"), "{table}");
@@ -238,7 +300,11 @@ fn track_over_folders_shards_and_merges_like_one_run() {
     let alone = tmp.path().join("alone");
     track(&alone, &folders[2..3], None);
     for f in ["detections.csv", "tracks.csv", "trajectory.csv"] {
-        assert_eq!(read(&alone.join(f)), read(&single.join("cam_c").join(f)), "{f}");
+        assert_eq!(
+            read(&alone.join(f)),
+            read(&single.join("cam_c").join(f)),
+            "{f}"
+        );
     }
     let shards = tmp.path().join("shards");
     for i in 0..3 {
@@ -257,8 +323,17 @@ fn track_over_folders_shards_and_merges_like_one_run() {
     let twin = tmp.path().join("other").join("cam_a");
     write_frames(&twin, 2, 0.0);
     let o = gdamp(&[
-        "track", "--out", s(&tmp.path().join("x")), "--fps", "100", "--scale-m-per-px", "0.001",
-        "--radius-px", "10", s(&folders[1]), s(&twin),
+        "track",
+        "--out",
+        s(&tmp.path().join("x")),
+        "--fps",
+        "100",
+        "--scale-m-per-px",
+        "0.001",
+        "--radius-px",
+        "10",
+        s(&folders[1]),
+        s(&twin),
     ]);
     assert_bad(&o, &["cam_a", "folder names must differ"]);
 }
@@ -289,7 +364,15 @@ fn bad_shard_specs_exit_2_with_the_expected_form() {
 fn power_shards(dir: &Path, out: &Path, extra: &[&str]) {
     for i in 0..3 {
         let spec = format!("{i}/3");
-        let mut a = vec!["power", "--batch", s(dir), "--out", s(out), "--shard", &spec];
+        let mut a = vec![
+            "power",
+            "--batch",
+            s(dir),
+            "--out",
+            s(out),
+            "--shard",
+            &spec,
+        ];
         a.extend(extra);
         let o = gdamp(&a);
         assert!(o.status.code() != Some(2), "{}", stderr(&o));
@@ -311,12 +394,19 @@ fn merge_rejects_missing_duplicate_changed_and_foreign_shards() {
     };
 
     // missing: shards 0 and 2 only
-    assert_bad(&merge(&[&shard(&a, 0), &shard(&a, 2)]), &["missing 1 of 3 shards: 1", "map.shard-1-of-3.csv"]);
+    assert_bad(
+        &merge(&[&shard(&a, 0), &shard(&a, 2)]),
+        &["missing 1 of 3 shards: 1", "map.shard-1-of-3.csv"],
+    );
     // duplicate: shard 1 of the same run, from a copy in another folder
     let b = tmp.path().join("b");
     std::fs::create_dir_all(&b).unwrap();
     for ext in ["csv", "json"] {
-        std::fs::copy(a.join(format!("map.shard-1-of-3.{ext}")), b.join(format!("map.shard-1-of-3.{ext}"))).unwrap();
+        std::fs::copy(
+            a.join(format!("map.shard-1-of-3.{ext}")),
+            b.join(format!("map.shard-1-of-3.{ext}")),
+        )
+        .unwrap();
     }
     assert_bad(
         &merge(&[&shard(&a, 0), &shard(&a, 1), &shard(&b, 1), &shard(&a, 2)]),
@@ -325,20 +415,44 @@ fn merge_rejects_missing_duplicate_changed_and_foreign_shards() {
     // a different header: the table of another command
     let scan = tmp.path().join("scan");
     let o = gdamp(&[
-        "simulate", "--preset", "bannerman2011", "--scan-box-length-m", "0.06:0.08:0.01",
-        "--duration-s", "0.2", "--ensemble", "1", "--out", s(&scan), "--shard", "1/3",
+        "simulate",
+        "--preset",
+        "bannerman2011",
+        "--scan-box-length-m",
+        "0.06:0.08:0.01",
+        "--duration-s",
+        "0.2",
+        "--ensemble",
+        "1",
+        "--out",
+        s(&scan),
+        "--shard",
+        "1/3",
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert_bad(
-        &merge(&[&shard(&a, 0), &scan.join("scan.shard-1-of-3.csv"), &shard(&a, 2)]),
-        &["scan.shard-1-of-3.csv", "header differs", "box_length_m,", "drive_hz,"],
+        &merge(&[
+            &shard(&a, 0),
+            &scan.join("scan.shard-1-of-3.csv"),
+            &shard(&a, 2),
+        ]),
+        &[
+            "scan.shard-1-of-3.csv",
+            "header differs",
+            "box_length_m,",
+            "drive_hz,",
+        ],
     );
     // different settings: shard 1 run with another window
     let c = tmp.path().join("c");
     power_shards(&dir, &c, &["--window", "periods"]);
     assert_bad(
         &merge(&[&shard(&a, 0), &shard(&c, 1), &shard(&a, 2)]),
-        &["shards from different runs", "different settings", "map.shard-1-of-3.json"],
+        &[
+            "shards from different runs",
+            "different settings",
+            "map.shard-1-of-3.json",
+        ],
     );
     // a different item list: a recording added after shard 0 ran
     write_recording(&dir.join("r9_late"), 30.0, None);
@@ -346,16 +460,33 @@ fn merge_rejects_missing_duplicate_changed_and_foreign_shards() {
     power_shards(&dir, &d, &[]);
     assert_bad(
         &merge(&[&shard(&a, 0), &shard(&d, 1), &shard(&d, 2)]),
-        &["shards from different runs", "different item lists (8 items", "7 items"],
+        &[
+            "shards from different runs",
+            "different item lists (8 items",
+            "7 items",
+        ],
     );
     // a shard table edited after it was written
     let mut text = std::fs::read_to_string(shard(&a, 2)).unwrap();
     text.push_str("1,2,3\n");
     std::fs::write(shard(&a, 2), text).unwrap();
-    assert_bad(&merge(&[&a.join("map.csv")]), &["map.shard-2-of-3.csv", "changed since shard 2/3 wrote it", "4 data rows (manifest: 3)"]);
+    assert_bad(
+        &merge(&[&a.join("map.csv")]),
+        &[
+            "map.shard-2-of-3.csv",
+            "changed since shard 2/3 wrote it",
+            "4 data rows (manifest: 3)",
+        ],
+    );
     // a shard without its manifest, and a name with no shards beside it
     std::fs::remove_file(a.join("map.shard-0-of-3.json")).unwrap();
-    assert_bad(&merge(&[&shard(&a, 0)]), &["map.shard-0-of-3.json", "manifest of shard 0/3"]);
-    assert_bad(&merge(&[&b.join("scan.csv")]), &["no shards found", "scan.shard-I-of-N.csv"]);
+    assert_bad(
+        &merge(&[&shard(&a, 0)]),
+        &["map.shard-0-of-3.json", "manifest of shard 0/3"],
+    );
+    assert_bad(
+        &merge(&[&b.join("scan.csv")]),
+        &["no shards found", "scan.shard-I-of-N.csv"],
+    );
     assert!(!tmp.path().join("merged.csv").exists());
 }

@@ -118,8 +118,7 @@ pub fn run(args: Cmd) -> anyhow::Result<()> {
         s.force.tone_amplitude = parts[1];
     }
     exp.validate()?;
-    if args.shard.is_some() && args.scan_amplitude_m.is_none() && args.scan_box_length_m.is_none()
-    {
+    if args.shard.is_some() && args.scan_amplitude_m.is_none() && args.scan_box_length_m.is_none() {
         anyhow::bail!("--shard splits a scan: give --scan-box-length-m or --scan-amplitude-m");
     }
     // the scan's values, their names in shard manifests, and what else shapes the table

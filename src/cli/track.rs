@@ -114,9 +114,8 @@ fn options_for(
     } else {
         None
     };
-    let need = |flag: &str| {
-        anyhow::anyhow!("{flag} is needed: {} has no camera.toml", frames.display())
-    };
+    let need =
+        |flag: &str| anyhow::anyhow!("{flag} is needed: {} has no camera.toml", frames.display());
     let fps = a
         .fps
         .or(cam.as_ref().map(|c| c.fps))
@@ -289,8 +288,7 @@ fn run_folders(a: Cmd) -> anyhow::Result<()> {
         let out = a.out.join(name);
         let overlay = a.overlay.as_ref().map(|o| o.join(name));
         let result = options_for(&a, dir, overlay).and_then(|(opts, _)| {
-            track_frames(dir, &out, &opts)
-                .with_context(|| format!("tracking {}", dir.display()))
+            track_frames(dir, &out, &opts).with_context(|| format!("tracking {}", dir.display()))
         });
         let record: Vec<String> = match &result {
             Ok(s) => {

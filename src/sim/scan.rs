@@ -228,7 +228,11 @@ fn csv_text<const N: usize>(header: &str, rows: impl Iterator<Item = [f64; N]>) 
 
 /// Writes `scan.csv` and `scan.png` into `dir`.
 pub fn write_scan(result: &ScanResult, dir: &Path) -> Result<()> {
-    let items = result.points.iter().map(|p| p.box_length_m.to_string()).collect();
+    let items = result
+        .points
+        .iter()
+        .map(|p| p.box_length_m.to_string())
+        .collect();
     write_scan_split(result, dir, &Split::new(None, "", items, ""))
 }
 
@@ -397,7 +401,11 @@ impl AmplitudeScan {
 
 /// Writes `amplitude_scan.csv` and `amplitude_scan.png` into `dir`.
 pub fn write_amplitude_scan(scan: &AmplitudeScan, dir: &Path) -> Result<()> {
-    let items = scan.points.iter().map(|p| p.amplitude_m.to_string()).collect();
+    let items = scan
+        .points
+        .iter()
+        .map(|p| p.amplitude_m.to_string())
+        .collect();
     write_amplitude_scan_split(scan, dir, &Split::new(None, "", items, ""))
 }
 
