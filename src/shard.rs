@@ -387,15 +387,19 @@ fn parse_shard_stem(stem: &str) -> Option<(&str, usize, usize)> {
 }
 
 /// The shard tables named by `inputs`: each input is a shard table
-/// (`map.shard-0-of-3.csv`), its manifest (`.json`), or the unsharded name
+/// (`map.shard-0-of-3.csv`), its manifest (`.json`) or any other file of the
+/// shard (`.png`), or the unsharded name
 /// (`map.csv`), which stands for every `map.shard-*-of-*.csv` beside it.
 fn shard_tables(inputs: &[PathBuf]) -> Result<Vec<PathBuf>> {
     let mut out = Vec::new();
     for p in inputs {
         let (stem, ext) = stem_ext(p);
         if parse_shard_stem(&stem).is_some() {
-            let table = if ext.as_deref() == Some("json") {
-                find_table_beside(p, &stem)?
+            // any file of a shard (table, manifest, plot) stands for its table;
+            // a table without a manifest is reported when read
+            let manifest = p.with_file_name(format!("{stem}.json"));
+            let table = if ext.as_deref() == Some("json") || manifest.exists() {
+                find_table_beside(&manifest, &stem)?
             } else {
                 p.clone()
             };
@@ -432,33 +436,24 @@ fn shard_tables(inputs: &[PathBuf]) -> Result<Vec<PathBuf>> {
     Ok(out)
 }
 
-/// The table a manifest `map.shard-0-of-3.json` belongs to: the one other
-/// file with that stem.
+/// The table a manifest `map.shard-0-of-3.json` belongs to: the shard name
+/// of the table it records (`output`, e.g. `map.csv`).
 fn find_table_beside(manifest: &Path, stem: &str) -> Result<PathBuf> {
-    let dir = match manifest.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    let found: Vec<PathBuf> = std::fs::read_dir(&dir)
-        .map_err(|e| Error::io(&dir, e))?
-        .filter_map(|e| e.ok())
-        .map(|e| e.path())
-        .filter(|q| {
-            let (s, e) = stem_ext(q);
-            s == stem && e.as_deref() != Some("json")
-        })
-        .collect();
-    match found.as_slice() {
-        [one] => Ok(one.clone()),
-        [] => Err(Error::file(
-            manifest,
-            "shard manifest without its table: no file of the same name beside it",
-        )),
-        _ => Err(Error::file(
-            manifest,
-            "several tables beside this manifest: name the table instead",
-        )),
-    }
+    let m = read_manifest(manifest)?;
+    let (_, ext) = stem_ext(Path::new(&m.output));
+    let ext = ext.map(|e| format!(".{e}")).unwrap_or_default();
+    Ok(manifest.with_file_name(format!("{stem}{ext}")))
+}
+
+fn read_manifest(path: &Path) -> Result<ShardManifest> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    serde_json::from_str(&text).map_err(|e| {
+        Error::parse(
+            path,
+            e.line() as u64,
+            format!("not a gdamp shard manifest: {e}"),
+        )
+    })
 }
 
 /// One shard as read by merge.
@@ -474,19 +469,18 @@ fn read_shard(table: &Path) -> Result<ShardRead> {
     let (_, i, n) = parse_shard_stem(&stem)
         .ok_or_else(|| Error::file(table, "not a shard table: expected NAME.shard-I-of-N.EXT"))?;
     let manifest_path = table.with_file_name(format!("{stem}.json"));
-    let text = std::fs::read_to_string(&manifest_path).map_err(|e| {
-        Error::file(
-            &manifest_path,
-            format!("cannot read the manifest of shard {i}/{n} ({e}); was {} written by a `--shard` run?", table.display()),
-        )
-    })?;
-    let manifest: ShardManifest = serde_json::from_str(&text).map_err(|e| {
-        Error::parse(
-            &manifest_path,
-            e.line() as u64,
-            format!("not a gdamp shard manifest: {e}"),
-        )
-    })?;
+    let manifest = match read_manifest(&manifest_path) {
+        Err(Error::Io { source, .. }) => {
+            return Err(Error::file(
+                &manifest_path,
+                format!(
+                    "cannot read the manifest of shard {i}/{n} ({source}); was {} written by a `--shard` run?",
+                    table.display()
+                ),
+            ))
+        }
+        other => other?,
+    };
     if manifest.format != MANIFEST_FORMAT {
         return Err(Error::file(
             &manifest_path,
@@ -517,7 +511,8 @@ fn read_shard(table: &Path) -> Result<ShardRead> {
 /// Joins the shard tables named by `inputs` into the table one unsharded run
 /// would have written, after checking them (see the [module docs](self)).
 ///
-/// `inputs` may name shard tables, their manifests, or the unsharded table
+/// `inputs` may name shard tables, their manifests (or any file of a shard:
+/// `DIR/map.shard-*` is fine), or the unsharded table
 /// name (`DIR/map.csv`: every `DIR/map.shard-*-of-*.csv`). Errors name the
 /// file and say what is wrong: a missing or duplicate shard, a differing
 /// header, shards of different runs, a table changed since it was written.

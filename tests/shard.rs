@@ -412,6 +412,57 @@ fn merge_rejects_missing_duplicate_changed_and_foreign_shards() {
         &merge(&[&shard(&a, 0), &shard(&a, 1), &shard(&b, 1), &shard(&a, 2)]),
         &["duplicate shard 1/3", "also given as"],
     );
+    // another split of the same batch: shard 1 of 2
+    let e = tmp.path().join("e");
+    let o = gdamp(&[
+        "power",
+        "--batch",
+        s(&dir),
+        "--out",
+        s(&e),
+        "--shard",
+        "1/2",
+    ]);
+    assert!(o.status.code() != Some(2), "{}", stderr(&o));
+    assert_bad(
+        &merge(&[&shard(&a, 0), &e.join("map.shard-1-of-2.csv")]),
+        &["shards from different runs", "split into 2 shards vs 3"],
+    );
+    // manifests name their tables: the same merge as from the tables
+    let o = gdamp(&[
+        "merge",
+        "--out",
+        s(&tmp.path().join("from_json.csv")),
+        s(&a.join("map.shard-0-of-3.json")),
+        s(&a.join("map.shard-1-of-3.json")),
+        s(&a.join("map.shard-2-of-3.json")),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // every file of the shards, as `DIR/map.shard-*` would list them
+    let mut all: Vec<PathBuf> = std::fs::read_dir(&a)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    all.sort();
+    assert_eq!(all.len(), 9);
+    let from_all = tmp.path().join("from_all.csv");
+    let mut args = vec!["merge", "--out", s(&from_all)];
+    args.extend(all.iter().map(|p| s(p)));
+    let o = gdamp(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = gdamp(&[
+        "power",
+        "--batch",
+        s(&dir),
+        "--out",
+        s(&tmp.path().join("one")),
+    ]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert_eq!(
+        read(&tmp.path().join("from_json.csv")),
+        read(&tmp.path().join("one/map.csv"))
+    );
+    assert_eq!(read(&from_all), read(&tmp.path().join("one/map.csv")));
     // a different header: the table of another command
     let scan = tmp.path().join("scan");
     let o = gdamp(&[
