@@ -130,6 +130,20 @@ pub struct SpringConfig {
     /// losses (the `viscous-damping` extension). 0 by default.
     #[serde(default)]
     pub damping_n_s_m: f64,
+    /// Cubic stiffness k3 (N/m^3): the spring force is -k s - k3 s^3 with
+    /// s = x - u the spring's extension (the `spring-nonlinearity`
+    /// extension); positive hardens, negative softens (then k + 3 k3 s^2
+    /// must stay positive over the reachable amplitude). 0 by default.
+    #[serde(default)]
+    pub cubic_n_m3: f64,
+    /// Amplitude U of a sinusoidal motion of the spring's anchor,
+    /// u(t) = U sin(2 pi f_a t) (m); 0 (fixed anchor) by default. A
+    /// disturbance for testing, outside the `diagnose` catalogue.
+    #[serde(default)]
+    pub anchor_amplitude_m: f64,
+    /// Frequency f_a of the anchor's motion (Hz); 0 by default.
+    #[serde(default)]
+    pub anchor_freq_hz: f64,
 }
 
 /// Prescribed sinusoidal motion of the enclosure.
@@ -324,6 +338,9 @@ fn bannerman2011() -> Experiment {
             unloaded_hz: Some(1.23),
             k_n_m: None,
             damping_n_s_m: 0.0,
+            cubic_n_m3: 0.0,
+            anchor_amplitude_m: 0.0,
+            anchor_freq_hz: 0.0,
         },
         drive: None,
         particles: ParticleConfig {
@@ -414,6 +431,9 @@ pub struct Overrides {
     pub unloaded_hz: Option<f64>,
     pub spring_k_n_m: Option<f64>,
     pub spring_damping_n_s_m: Option<f64>,
+    pub spring_cubic_n_m3: Option<f64>,
+    pub anchor_amplitude_m: Option<f64>,
+    pub anchor_freq_hz: Option<f64>,
     pub e_pp: Option<f64>,
     pub e_pw: Option<f64>,
     pub elastic_below_m_s: Option<f64>,
@@ -492,6 +512,9 @@ impl Experiment {
             self.spring.unloaded_hz = None;
         }
         set!(self.spring.damping_n_s_m, o.spring_damping_n_s_m);
+        set!(self.spring.cubic_n_m3, o.spring_cubic_n_m3);
+        set!(self.spring.anchor_amplitude_m, o.anchor_amplitude_m);
+        set!(self.spring.anchor_freq_hz, o.anchor_freq_hz);
         set!(self.restitution.e_pp, o.e_pp);
         set!(self.restitution.e_pw, o.e_pw);
         set!(self.restitution.elastic_below_m_s, o.elastic_below_m_s);
@@ -534,6 +557,66 @@ impl Experiment {
     /// Frequency if the granulate moved with the box, f0 sqrt(M / (M + N m)) (Hz).
     pub fn loaded_hz(&self) -> f64 {
         (self.spring_k_n_m() / self.total_mass_kg()).sqrt() / (2.0 * std::f64::consts::PI)
+    }
+
+    /// The cubic term and the anchor motion: finite values, a frequency for
+    /// a moving anchor, and a softening spring that stays stiff
+    /// (k + 3 k3 s^2 > 0) over the amplitude reachable from the release.
+    fn validate_spring_extras(&self) -> Result<()> {
+        let sp = &self.spring;
+        for (key, v) in [
+            ("spring.cubic_n_m3", sp.cubic_n_m3),
+            ("spring.anchor_amplitude_m", sp.anchor_amplitude_m),
+        ] {
+            if !v.is_finite() {
+                return Err(Error::param(
+                    key,
+                    format!("must be a finite number, got {v}"),
+                ));
+            }
+        }
+        let f_a = sp.anchor_freq_hz;
+        if !(f_a.is_finite() && f_a >= 0.0) {
+            return Err(Error::param(
+                "spring.anchor_freq_hz",
+                format!("must be a non-negative number, got {f_a}"),
+            ));
+        }
+        if sp.anchor_amplitude_m != 0.0 && f_a == 0.0 {
+            return Err(Error::param(
+                "spring.anchor_freq_hz",
+                format!(
+                    "must be positive when spring.anchor_amplitude_m is set ({} m)",
+                    sp.anchor_amplitude_m
+                ),
+            ));
+        }
+        let k3 = sp.cubic_n_m3;
+        if k3 < 0.0 {
+            // The well W(s) = k s^2/2 + k3 s^4/4 - M g s is convex for
+            // |s| < s_lim; the box released at rest (widened by the anchor's
+            // amplitude) stays inside if W at both ends of that range is
+            // above its release energy.
+            let k = self.spring_k_n_m();
+            let f_g = self.container.mass_kg * self.gravity_m_s2[0];
+            let w = |s: f64| s * s * (0.5 * k + 0.25 * k3 * s * s) - f_g * s;
+            let s_lim = (k / (-3.0 * k3)).sqrt();
+            let reach = self.initial.amplitude_m.abs() + sp.anchor_amplitude_m.abs();
+            let level = w(reach).max(w(-reach)) + (f_g * sp.anchor_amplitude_m).abs();
+            if reach >= s_lim || w(s_lim) <= level || w(-s_lim) <= level {
+                return Err(Error::param(
+                    "spring.cubic_n_m3",
+                    format!(
+                        "the softening spring (k3 = {k3} N/m^3, k = {k:.4} N/m) loses its stiffness at \
+                         |x - u| = {s_lim:.4} m, where k + 3 k3 (x - u)^2 = 0, and the box released from \
+                         {} m (anchor amplitude {} m) reaches that far; k + 3 k3 (x - u)^2 > 0 must hold \
+                         over the reachable amplitude: reduce |k3| or the amplitude",
+                        self.initial.amplitude_m, sp.anchor_amplitude_m
+                    ),
+                ));
+            }
+        }
+        Ok(())
     }
 
     /// Checks every value; the error names the key (as in the TOML file) and
@@ -676,6 +759,7 @@ impl Experiment {
                         "must be a finite number",
                     ));
                 }
+                self.validate_spring_extras()?;
             }
         }
         positive("run.duration_s", self.run.duration_s)?;

@@ -93,6 +93,30 @@ pub struct ExperimentArgs {
         help_heading = "Experiment overrides"
     )]
     pub spring_damping_n_s_m: Option<f64>,
+    /// Cubic spring term k3 in F = -k s - k3 s^3, s = x - u (N/m^3); positive hardens, negative softens.
+    #[arg(
+        long,
+        allow_negative_numbers = true,
+        value_name = "N_PER_M3",
+        help_heading = "Experiment overrides"
+    )]
+    pub spring_cubic_n_m3: Option<f64>,
+    /// Amplitude U of a sinusoidal motion of the spring's anchor, u = U sin(2 pi f_a t) (m).
+    #[arg(
+        long,
+        allow_negative_numbers = true,
+        value_name = "M",
+        help_heading = "Experiment overrides"
+    )]
+    pub anchor_amplitude_m: Option<f64>,
+    /// Frequency f_a of the spring anchor's motion (Hz).
+    #[arg(
+        long,
+        allow_negative_numbers = true,
+        value_name = "HZ",
+        help_heading = "Experiment overrides"
+    )]
+    pub anchor_freq_hz: Option<f64>,
     /// Bead-bead coefficient of restitution.
     #[arg(
         long,
@@ -182,6 +206,9 @@ impl ExperimentArgs {
             unloaded_hz: self.unloaded_hz,
             spring_k_n_m: self.spring_k_n_m,
             spring_damping_n_s_m: self.spring_damping_n_s_m,
+            spring_cubic_n_m3: self.spring_cubic_n_m3,
+            anchor_amplitude_m: self.anchor_amplitude_m,
+            anchor_freq_hz: self.anchor_freq_hz,
             e_pp: self.e_pp,
             e_pw: self.e_pw,
             elastic_below_m_s: self.elastic_below_m_s,

@@ -211,7 +211,7 @@ impl Engine {
             // The box's reach: its amplitude now plus half its length; beads
             // beyond stay in the edge cells, which is still correct.
             let st = motion.at(0.0);
-            let reach = motion.accel_bound()
+            let reach = motion.accel_bound_over(0.0, horizon_s)
                 / (2.0 * std::f64::consts::PI / motion.period_s()).powi(2)
                 + st.x_m.abs()
                 + p.half_m[0];
@@ -295,9 +295,9 @@ impl Engine {
         let n = self.beads.len();
         let h = self.p.half_m[0] - 0.5 * self.p.diameter_m;
         let gx = self.p.gravity_m_s2[0];
-        let a_max = self.motion.accel_bound();
-        let (cp, cm) = ((gx + a_max).max(0.0), (-gx + a_max).max(0.0));
         let t_max = t0 + self.horizon_s;
+        let a_max = self.motion.accel_bound_over(t0, t_max);
+        let (cp, cm) = ((gx + a_max).max(0.0), (-gx + a_max).max(0.0));
         let min_step = 1e-12 * (1.0 + t0.abs());
         let (rx, vx, tt) = (&self.soa.r[0][..n], &self.soa.v[0][..n], &self.soa.t[..n]);
         let out = &mut self.scratch[..n];
@@ -673,8 +673,8 @@ impl Engine {
     fn predict_end_from(&mut self, i: usize, t0: f64, bs0: BoxState, steps: usize, update: bool) {
         let h = self.p.half_m[0] - 0.5 * self.p.diameter_m;
         let gx = self.p.gravity_m_s2[0];
-        let a_max = self.motion.accel_bound();
         let t_max = t0 + self.horizon_s;
+        let a_max = self.motion.accel_bound_over(t0, t_max);
         let b = self.beads[i];
         let motion = &self.motion;
         let bead = |t: f64| {

@@ -5,7 +5,8 @@
 //! its two end walls exchange momentum with the beads along x, its side walls
 //! are fixed and reflect the transverse velocity. Between events every bead
 //! flies freely (a parabola under the optional constant gravity) and the box
-//! moves in closed form (harmonic), so event times are exact roots:
+//! moves in closed form (harmonic; a Taylor series for the nonlinear spring),
+//! so event times are exact roots:
 //! quadratics for bead-bead and bead-side-wall contacts, and the earliest root
 //! of a transcendental equation for the moving end walls, found by
 //! conservative advancement with a guaranteed bound (see [`roots`]).
@@ -82,6 +83,11 @@ pub struct EnergyRow {
     pub loss_side_walls_j: f64,
     /// Energy taken by the spring's dashpot (`spring.damping_n_s_m`).
     pub loss_dashpot_j: f64,
+    /// Work done by the moving spring anchor on box and spring
+    /// (`spring.anchor_amplitude_m`), so that
+    /// E(0) - total = losses + dashpot - anchor work; 0 with a fixed anchor.
+    /// Written to `energy.csv` only when the anchor moves.
+    pub work_anchor_j: f64,
 }
 
 /// One bead at one sample of `particles.csv`.
@@ -168,12 +174,13 @@ pub fn simulate(exp: &Experiment, opts: &SimOptions) -> Result<SimRun> {
             0.0,
         ),
         None => (
-            BoxMotion::spring(
+            BoxMotion::spring_with(
                 b.mass_kg,
                 exp.spring_k_n_m(),
                 exp.spring.damping_n_s_m,
                 exp.gravity_m_s2[0],
                 exp.initial.amplitude_m,
+                &motion::SpringExtras::from_config(&exp.spring),
             ),
             exp.initial.amplitude_m,
         ),
@@ -238,6 +245,9 @@ pub fn simulate(exp: &Experiment, opts: &SimOptions) -> Result<SimRun> {
         let ts = k as f64 * dt;
         run_checkpoints(&mut engine, ts);
         while engine.step(ts) {}
+        if let Some((_, msg)) = engine.motion.lost_stability() {
+            return Err(crate::error::Error::param("spring.cubic_n_m3", msg));
+        }
         out.sample(&engine, ts);
         if let Some(bar) = &bar {
             if k % 256 == 0 {
@@ -392,7 +402,6 @@ fn apply_channel(
 struct Recorder {
     record_particles: bool,
     box_mass_kg: f64,
-    k_n_m: f64,
     trajectory: Vec<TrajectoryRow>,
     energy: Vec<EnergyRow>,
     particles: Vec<ParticleRow>,
@@ -412,11 +421,6 @@ impl Recorder {
             box_mass_kg: driven
                 .map(|d| d.enclosure_mass_kg)
                 .unwrap_or(exp.container.mass_kg),
-            k_n_m: if driven.is_some() {
-                0.0
-            } else {
-                exp.spring_k_n_m()
-            },
             trajectory: Vec::with_capacity(n),
             energy: Vec::with_capacity(n),
             particles: Vec::new(),
@@ -470,7 +474,7 @@ impl Recorder {
         });
         let big_m = self.box_mass_kg;
         let box_j = 0.5 * big_m * bs.v_m_s * bs.v_m_s;
-        let spring_j = 0.5 * self.k_n_m * bs.x_m * bs.x_m;
+        let spring_j = e.motion.spring_energy_j(t, bs.x_m);
         pe_g -= big_m * g[0] * bs.x_m;
         let l = e.losses;
         self.energy.push(EnergyRow {
@@ -483,6 +487,7 @@ impl Recorder {
             loss_end_walls_j: l.end_walls_j,
             loss_side_walls_j: l.side_walls_j,
             loss_dashpot_j: e.motion.dashpot_loss(t),
+            work_anchor_j: e.motion.anchor_work(t),
         });
         self.momentum_x.push(px + big_m * bs.v_m_s);
         let m_tot = big_m + m * n as f64;

@@ -36,23 +36,37 @@ pub fn write_run(run: &SimRun, exp: &Experiment, dir: &Path) -> Result<()> {
             ]
         }),
     )?;
-    write_csv(
-        &dir.join("energy.csv"),
-        "t_s,box_j,spring_j,granulate_j,total_j,loss_pp_j,loss_end_walls_j,loss_side_walls_j,loss_dashpot_j",
-        run.energy.iter().map(|r| {
-            [
-                r.t_s,
-                r.box_j,
-                r.spring_j,
-                r.granulate_j,
-                r.total_j,
-                r.loss_pp_j,
-                r.loss_end_walls_j,
-                r.loss_side_walls_j,
-                r.loss_dashpot_j,
-            ]
-        }),
-    )?;
+    let header = "t_s,box_j,spring_j,granulate_j,total_j,loss_pp_j,loss_end_walls_j,loss_side_walls_j,loss_dashpot_j";
+    let row = |r: &super::EnergyRow| {
+        [
+            r.t_s,
+            r.box_j,
+            r.spring_j,
+            r.granulate_j,
+            r.total_j,
+            r.loss_pp_j,
+            r.loss_end_walls_j,
+            r.loss_side_walls_j,
+            r.loss_dashpot_j,
+        ]
+    };
+    // The anchor's work is a column only when the anchor moves.
+    let anchored =
+        exp.drive.is_none() && super::motion::SpringExtras::from_config(&exp.spring).anchored();
+    if anchored {
+        write_csv(
+            &dir.join("energy.csv"),
+            &format!("{header},work_anchor_j"),
+            run.energy.iter().map(|r| {
+                let mut v = [0.0; 10];
+                v[..9].copy_from_slice(&row(r));
+                v[9] = r.work_anchor_j;
+                v
+            }),
+        )?;
+    } else {
+        write_csv(&dir.join("energy.csv"), header, run.energy.iter().map(row))?;
+    }
     if !run.particles.is_empty() {
         let path = dir.join("particles.csv");
         let mut f = AtomicFile::create(&path)?;
