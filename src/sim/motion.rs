@@ -363,6 +363,17 @@ impl SpringExtras {
 /// Degree of the Taylor polynomials of [`NumericBox`].
 pub const TAYLOR_ORDER: usize = 16;
 const N: usize = TAYLOR_ORDER;
+const _: () = assert!(N % 2 == 0 && N >= 6, "Segment::eval needs an even order");
+/// 1 / n for the recurrences.
+const INV: [f64; N + 3] = {
+    let mut a = [0.0; N + 3];
+    let mut i = 1;
+    while i < N + 3 {
+        a[i] = 1.0 / i as f64;
+        i += 1;
+    }
+    a
+};
 /// A Taylor step's last terms stay below this fraction of the motion's size.
 const TAYLOR_TOL: f64 = 1e-16;
 /// Relative margin on the numerical motion's acceleration bound: covers the
@@ -468,7 +479,7 @@ impl Well {
             }
             best = s;
             let step = f / self.dw(s);
-            if !(step.abs() > 1e-15 * (s.abs() + 1e-12)) {
+            if step.is_nan() || step.abs() <= 1e-15 * (s.abs() + 1e-12) {
                 break;
             }
             s -= step;
@@ -494,23 +505,39 @@ struct Segment {
     /// Coefficients of x' and x'' (zero-padded).
     dx: [f64; N + 1],
     ddx: [f64; N + 1],
-    /// Impulse, dashpot loss and anchor work; [i][0] is the value at t_s.
+    /// Impulse (only its value at t_s is used, see `integrals_in`), dashpot
+    /// loss and anchor work; [i][0] is the value at t_s.
     ints: [[f64; N + 1]; 3],
 }
 
 impl Segment {
+    /// x, x' and x'' at `tau` after the segment's start: Horner's rule on
+    /// the even and odd coefficients separately (in tau^2), which halves
+    /// the chain of dependent operations.
     #[inline]
     fn eval(&self, tau: f64) -> BoxState {
-        let (mut x, mut v, mut a) = (self.x[N], self.dx[N], self.ddx[N]);
-        for n in (0..N).rev() {
-            x = x * tau + self.x[n];
-            v = v * tau + self.dx[n];
-            a = a * tau + self.ddx[n];
+        let t2 = tau * tau;
+        // N is even: x has N/2 + 1 even and N/2 odd coefficients.
+        let (mut xe, mut xo) = (self.x[N], self.x[N - 1]);
+        let (mut ve, mut vo) = (self.dx[N], self.dx[N - 1]);
+        let (mut ae, mut ao) = (self.ddx[N], self.ddx[N - 1]);
+        let mut n = N - 2;
+        loop {
+            xe = xe * t2 + self.x[n];
+            xo = xo * t2 + self.x[n - 1];
+            ve = ve * t2 + self.dx[n];
+            vo = vo * t2 + self.dx[n - 1];
+            ae = ae * t2 + self.ddx[n];
+            ao = ao * t2 + self.ddx[n - 1];
+            if n == 2 {
+                break;
+            }
+            n -= 2;
         }
         BoxState {
-            x_m: x,
-            v_m_s: v,
-            a_m_s2: a,
+            x_m: (xe * t2 + self.x[0]) + tau * xo,
+            v_m_s: (ve * t2 + self.dx[0]) + tau * vo,
+            a_m_s2: (ae * t2 + self.ddx[0]) + tau * ao,
         }
     }
 
@@ -682,7 +709,7 @@ impl NumericBox {
             let mut p = self.anchor_amplitude_m;
             for (n, un) in u.iter_mut().enumerate() {
                 *un = p * [sp, cp, -sp, -cp][n % 4];
-                p *= w / (n + 1) as f64;
+                p *= w * INV[n + 1];
             }
         }
         let inv_m = 1.0 / m;
@@ -690,13 +717,12 @@ impl NumericBox {
         let mut s2 = [0.0; N + 1];
         // V'(s) and the spring + dashpot force, as series.
         let mut dv = [0.0; N + 1];
-        let mut force = [0.0; N + 1];
         for n in 0..=N - 2 {
             s[n] = x[n] - u[n];
             let mut vp = k * s[n];
             if k3 != 0.0 {
                 let mut q = 0.0;
-                for j in 0..(n + 1) / 2 {
+                for j in 0..n.div_ceil(2) {
                     q += s[j] * s[n - j];
                 }
                 q *= 2.0;
@@ -711,12 +737,9 @@ impl NumericBox {
                 vp += k3 * r;
             }
             dv[n] = vp;
-            force[n] = -vp - c * (n + 1) as f64 * x[n + 1];
-            let acc = force[n] * inv_m + if n == 0 { g } else { 0.0 };
-            x[n + 2] = acc / ((n + 1) * (n + 2)) as f64;
-        }
-        for n in 0..=N - 2 {
-            seg.ints[IMPULSE][n + 1] = force[n] / (n + 1) as f64;
+            let force = -vp - c * (n + 1) as f64 * x[n + 1];
+            let acc = force * inv_m + if n == 0 { g } else { 0.0 };
+            x[n + 2] = acc * INV[n + 1] * INV[n + 2];
         }
         if c > 0.0 {
             let mut v = [0.0; N];
@@ -728,7 +751,7 @@ impl NumericBox {
                 for j in 0..=n {
                     q += v[j] * v[n - j];
                 }
-                seg.ints[DASHPOT][n + 1] = c * q / (n + 1) as f64;
+                seg.ints[DASHPOT][n + 1] = c * q * INV[n + 1];
             }
         }
         if anchored {
@@ -737,7 +760,7 @@ impl NumericBox {
                 for j in 0..=n {
                     p += dv[j] * (n - j + 1) as f64 * u[n - j + 1];
                 }
-                seg.ints[ANCHOR][n + 1] = -p / (n + 1) as f64;
+                seg.ints[ANCHOR][n + 1] = -p * INV[n + 1];
             }
         }
         for n in 0..N {
@@ -768,14 +791,10 @@ impl NumericBox {
     fn next_segment(&self, seg: &Segment) -> Segment {
         let h = seg.t_end_s - seg.t_s;
         let st = seg.eval(h);
-        let base = [
-            seg.integral(IMPULSE, h),
-            seg.integral(DASHPOT, h),
-            seg.integral(ANCHOR, h),
-        ];
+        let base = self.integrals_in(seg, h);
         let s = st.x_m - self.anchor_at(seg.t_end_s);
         if self.escaped_at_s.get().is_none()
-            && (s.abs() >= self.well.s_limit || !st.x_m.is_finite() || !(h > 0.0))
+            && (s.abs() >= self.well.s_limit || !st.x_m.is_finite() || h.is_nan() || h <= 0.0)
         {
             self.escaped_at_s.set(Some(seg.t_end_s));
         }
@@ -811,14 +830,28 @@ impl NumericBox {
 
     /// Impulse, dashpot loss and anchor work from 0 to `t_s`.
     fn integrals(&self, t_s: f64) -> [f64; 3] {
-        self.with_segment(t_s, |seg| {
-            let tau = t_s - seg.t_s;
-            [
-                seg.integral(IMPULSE, tau),
-                seg.integral(DASHPOT, tau),
-                seg.integral(ANCHOR, tau),
-            ]
-        })
+        self.with_segment(t_s, |seg| self.integrals_in(seg, t_s - seg.t_s))
+    }
+
+    /// The integrals at `tau` into `seg`. The spring and dashpot impulse is
+    /// M (v - v_start) - M g_x tau: the Taylor series satisfies the ODE term
+    /// by term, so this is its integrated force exactly.
+    fn integrals_in(&self, seg: &Segment, tau: f64) -> [f64; 3] {
+        let v = seg.eval(tau).v_m_s;
+        let b = |i: usize| seg.ints[i][0];
+        [
+            b(IMPULSE) + self.mass_kg * ((v - seg.x[1]) - self.g_x_m_s2 * tau),
+            if self.damping_n_s_m > 0.0 {
+                seg.integral(DASHPOT, tau)
+            } else {
+                b(DASHPOT)
+            },
+            if self.anchored() {
+                seg.integral(ANCHOR, tau)
+            } else {
+                b(ANCHOR)
+            },
+        ]
     }
 
     fn accel_bound_over(&self, t_from_s: f64, t_to_s: f64) -> f64 {
