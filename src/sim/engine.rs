@@ -1,5 +1,8 @@
 //! The event loop: beads in free flight (parabolic under gravity), the box in
-//! closed-form motion, and a calendar of the next collisions.
+//! closed-form (or Taylor-series) motion, and a calendar of the next collisions.
+//! End-wall searches use a bound on the box's acceleration over the search's
+//! span, from its start to at most one horizon (period / 8) later, so a bound
+//! that holds only for a while (the moving anchor's) stays valid.
 //!
 //! Calendar: every bead owns one *pair-or-side-wall* event in a binary heap,
 //! validated lazily by per-bead version counters (a bead's version changes
