@@ -363,7 +363,10 @@ impl SpringExtras {
 /// Degree of the Taylor polynomials of [`NumericBox`].
 pub const TAYLOR_ORDER: usize = 16;
 const N: usize = TAYLOR_ORDER;
-const _: () = assert!(N % 2 == 0 && N >= 6, "Segment::eval needs an even order");
+const _: () = assert!(
+    N.is_multiple_of(2) && N >= 6,
+    "Segment::eval needs an even order"
+);
 /// 1 / n for the recurrences.
 const INV: [f64; N + 3] = {
     let mut a = [0.0; N + 3];
