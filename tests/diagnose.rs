@@ -50,7 +50,12 @@ fn check(d: &Diagnosis, cause: &str, truth: &[(&str, f64)]) {
     let summary: Vec<String> = d
         .candidates
         .iter()
-        .map(|c| format!("{} {:.2} {:?} {:?}", c.name, c.heldout_error, c.params, c.stderr))
+        .map(|c| {
+            format!(
+                "{} {:.2} {:?} {:?}",
+                c.name, c.heldout_error, c.params, c.stderr
+            )
+        })
         .collect();
     eprintln!("cause {} candidates:\n  {}", d.cause, summary.join("\n  "));
     assert_eq!(d.cause, cause, "{summary:#?}");
@@ -58,7 +63,10 @@ fn check(d: &Diagnosis, cause: &str, truth: &[(&str, f64)]) {
     for (name, want) in truth {
         let got = m.params[*name];
         let se = m.stderr[*name];
-        eprintln!("{name}: fitted {got:.6} +- {se:.6}, truth {want:.6}, ({:.2} se)", (got - want) / se);
+        eprintln!(
+            "{name}: fitted {got:.6} +- {se:.6}, truth {want:.6}, ({:.2} se)",
+            (got - want) / se
+        );
         assert!(
             (got - want).abs() <= 2.0 * se,
             "{name}: fitted {got} +- {se}, truth {want}"
@@ -94,8 +102,43 @@ fn finds_residual_gravity() {
     check(
         &d,
         "residual-gravity",
-        &[("g_x_m_s2", e.gravity_m_s2[0]), ("g_y_m_s2", e.gravity_m_s2[1])],
+        &[
+            ("g_x_m_s2", e.gravity_m_s2[0]),
+            ("g_y_m_s2", e.gravity_m_s2[1]),
+        ],
     );
+}
+
+#[test]
+fn finds_spring_nonlinearity() {
+    let mut rng = ChaCha8Rng::seed_from_u64(67);
+    let s = if rng.random::<bool>() { 1.0 } else { -1.0 };
+    let k3 = s * rng.random_range(50.0..150.0);
+    let mut e = base();
+    e.spring.cubic_n_m3 = k3;
+    let d = run(&measured(&e, 5007, 1.0), &base());
+    check(&d, "spring-nonlinearity", &[("cubic_n_m3", k3)]);
+}
+
+/// An effect outside the catalogue (the spring's anchor shaking at 0.4 Hz)
+/// is `unexplained`, not given a wrong name.
+#[test]
+fn anchor_disturbance_is_unexplained() {
+    let mut e = base();
+    e.spring.anchor_amplitude_m = 0.002;
+    e.spring.anchor_freq_hz = 0.4;
+    let d = run(&measured(&e, 5008, 1.0), &base());
+    eprintln!(
+        "anchor: cause {} baseline {:.2}",
+        d.cause, d.baseline.feature_error
+    );
+    for c in &d.candidates {
+        eprintln!(
+            "  {} held-out {:.2} explains {}",
+            c.name, c.heldout_error, c.explains
+        );
+    }
+    assert_eq!(d.cause, "unexplained");
 }
 
 #[test]
@@ -105,7 +148,11 @@ fn finds_velocity_dependent_restitution() {
     let mut e = base();
     e.restitution.viscoelastic_v_ref_m_s = Some(v_ref);
     let d = run(&measured(&e, 5003, 1.0), &base());
-    check(&d, "velocity-dependent-restitution", &[("v_ref_m_s", v_ref)]);
+    check(
+        &d,
+        "velocity-dependent-restitution",
+        &[("v_ref_m_s", v_ref)],
+    );
 }
 
 #[test]

@@ -72,7 +72,10 @@ pub fn run(args: Cmd) -> anyhow::Result<()> {
             .map(|n| {
                 Effect::from_name(n).ok_or_else(|| {
                     let names: Vec<&str> = CATALOGUE.iter().map(|e| e.name()).collect();
-                    anyhow::anyhow!("--candidates: unknown `{n}`; expected one of {}", names.join(", "))
+                    anyhow::anyhow!(
+                        "--candidates: unknown `{n}`; expected one of {}",
+                        names.join(", ")
+                    )
                 })
             })
             .collect::<anyhow::Result<Vec<_>>>()?
@@ -85,8 +88,8 @@ pub fn run(args: Cmd) -> anyhow::Result<()> {
         progress: !args.json,
         ..DiagnoseOptions::default()
     };
-    let d = diagnose(&record, &exp, &opts)
-        .with_context(|| format!("diagnosing {}", path.display()))?;
+    let d =
+        diagnose(&record, &exp, &opts).with_context(|| format!("diagnosing {}", path.display()))?;
     if let Some(dir) = &args.report {
         gdamp::diagnose::report::write_report(&d, dir, path)?;
     }
@@ -108,10 +111,17 @@ fn print_summary(d: &Diagnosis) {
         b.threshold,
         b.ensemble,
         b.noise_m,
-        if b.significant { "the measurement differs significantly" } else { "within the ensemble's spread" }
+        if b.significant {
+            "the measurement differs significantly"
+        } else {
+            "within the ensemble's spread"
+        }
     );
     for (k, v) in &b.fitted {
-        println!("  fitted {k} = {v:.4} +- {:.4}", b.fitted_stderr.get(k).unwrap_or(&f64::NAN));
+        println!(
+            "  fitted {k} = {v:.4} +- {:.4}",
+            b.fitted_stderr.get(k).unwrap_or(&f64::NAN)
+        );
     }
     println!("discrepancies (RMS z per feature group):");
     for x in &d.discrepancies {
@@ -124,7 +134,10 @@ fn print_summary(d: &Diagnosis) {
         );
     }
     if !d.candidates.is_empty() {
-        println!("candidates (held-out RMS z; baseline {:.2}):", b.heldout_error);
+        println!(
+            "candidates (held-out RMS z; baseline {:.2}):",
+            b.heldout_error
+        );
         for c in &d.candidates {
             let params: Vec<String> = c
                 .params
@@ -137,7 +150,11 @@ fn print_summary(d: &Diagnosis) {
                 c.heldout_error,
                 c.delta_bic,
                 params.join(", "),
-                if c.explains { "" } else { "  (does not explain)" }
+                if c.explains {
+                    ""
+                } else {
+                    "  (does not explain)"
+                }
             );
         }
     }
@@ -150,7 +167,10 @@ fn print_summary(d: &Diagnosis) {
         );
     }
     if let (Some(m), Some(g)) = (&d.extended_model, &d.gain) {
-        println!("extended model: {} ({}); flags: {}", m.name, m.description, m.flags);
+        println!(
+            "extended model: {} ({}); flags: {}",
+            m.name, m.description, m.flags
+        );
         println!(
             "gain: held-out error {:.2} -> {:.2} (ratio {:.3})",
             g.heldout_error_before, g.heldout_error_after, g.ratio

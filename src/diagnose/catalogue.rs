@@ -29,6 +29,8 @@ pub enum Effect {
     ViscousDamping,
     /// A constant acceleration in the x-y plane: `gravity_m_s2[0..2]`.
     ResidualGravity,
+    /// A cubic spring force -k3 x^3: `spring.cubic_n_m3`.
+    SpringNonlinearity,
     /// e falls with impact speed: `restitution.viscoelastic_v_ref_m_s`.
     VelocityDependentRestitution,
     /// Rough spheres: `restitution.tangential`.
@@ -45,6 +47,7 @@ pub enum Effect {
 pub const CATALOGUE: &[Effect] = &[
     Effect::ViscousDamping,
     Effect::ResidualGravity,
+    Effect::SpringNonlinearity,
     Effect::VelocityDependentRestitution,
     Effect::ParticleFriction,
     Effect::MassError,
@@ -57,6 +60,7 @@ impl Effect {
         match self {
             Effect::ViscousDamping => "viscous-damping",
             Effect::ResidualGravity => "residual-gravity",
+            Effect::SpringNonlinearity => "spring-nonlinearity",
             Effect::VelocityDependentRestitution => "velocity-dependent-restitution",
             Effect::ParticleFriction => "particle-friction",
             Effect::MassError => "mass-error",
@@ -75,6 +79,7 @@ impl Effect {
         match self {
             Effect::ViscousDamping => "a linear dashpot on the spring (air, spring losses)",
             Effect::ResidualGravity => "a constant acceleration in the x-y plane",
+            Effect::SpringNonlinearity => "a cubic spring force, F = -k x - k3 x^3",
             Effect::VelocityDependentRestitution => {
                 "restitution falling with impact speed, e(w) = 1 - (1 - e)(w / v_ref)^(1/5)"
             }
@@ -93,6 +98,9 @@ impl Effect {
             }
             Effect::ResidualGravity => {
                 "the flight's accelerometer record, or the rest position with the beads removed"
+            }
+            Effect::SpringNonlinearity => {
+                "a static force-displacement calibration of the spring, or the empty box's period at two amplitudes"
             }
             Effect::VelocityDependentRestitution => {
                 "single-bead drop tests at several impact speeds (e against speed)"
@@ -129,6 +137,12 @@ impl Effect {
                 p("g_x_m_s2", 0.0, 0.03, -2.0, 2.0),
                 p("g_y_m_s2", 0.0, 0.1, -2.0, 2.0),
             ],
+            Effect::SpringNonlinearity => {
+                // Step: a 0.5 % stiffening at the release amplitude.
+                let d = exp.initial.amplitude_m.abs().max(1e-6);
+                let s = 0.005 * exp.spring_k_n_m() / (d * d);
+                vec![p("cubic_n_m3", 0.0, s, -60.0 * s, 60.0 * s)]
+            }
             Effect::VelocityDependentRestitution => {
                 // Start at the box's peak speed, the typical impact speed.
                 let v = exp.initial.amplitude_m.abs()
@@ -173,7 +187,10 @@ impl Effect {
                 e.gravity_m_s2[0] = exp.gravity_m_s2[0] + p[0];
                 e.gravity_m_s2[1] = exp.gravity_m_s2[1] + p[1];
             }
-            Effect::VelocityDependentRestitution => e.restitution.viscoelastic_v_ref_m_s = Some(p[0]),
+            Effect::SpringNonlinearity => e.spring.cubic_n_m3 = exp.spring.cubic_n_m3 + p[0],
+            Effect::VelocityDependentRestitution => {
+                e.restitution.viscoelastic_v_ref_m_s = Some(p[0])
+            }
             Effect::ParticleFriction => e.restitution.tangential = p[0],
             Effect::MassError => {
                 let k = exp.spring_k_n_m();
@@ -212,6 +229,9 @@ impl Effect {
                 exp.gravity_m_s2[1] + p[1],
                 exp.gravity_m_s2[2]
             ),
+            Effect::SpringNonlinearity => {
+                format!("--spring-cubic-n-m3 {:.6}", exp.spring.cubic_n_m3 + p[0])
+            }
             Effect::VelocityDependentRestitution => {
                 format!("--viscoelastic-v-ref-m-s {:.6}", p[0])
             }

@@ -72,7 +72,11 @@ pub fn member_features(
         .map(|m| {
             let t: Vec<f64> = m.t_s.iter().map(|t| t * time_scale).collect();
             match turning_points(&t, &m.x_m, noise_m) {
-                Some(tps) => extract(&t, &m.x_m, &tps, layout),
+                Some((t0, tps)) => {
+                    // Measure from the release, as the measurement is.
+                    let t: Vec<f64> = t.iter().map(|t| t - t0).collect();
+                    extract(&t, &m.x_m, &tps, layout)
+                }
                 None => vec![None; layout.len()],
             }
         })

@@ -149,16 +149,17 @@ impl Layout {
     }
 }
 
-/// Turning points of a record measured from its release: (t_s, x_m) pairs,
-/// the release first at t = 0. `None` when the record has no oscillation.
-pub fn turning_points(t_s: &[f64], x_m: &[f64], noise_m: f64) -> Option<Vec<(f64, f64)>> {
+/// Turning points of a record measured from its release: the release time
+/// in the record's clock, and (t_s, x_m) pairs from the release, which is
+/// first at t = 0. `None` when the record has no oscillation.
+pub fn turning_points(t_s: &[f64], x_m: &[f64], noise_m: f64) -> Option<(f64, Vec<(f64, f64)>)> {
     let opts = TurningOptions {
         noise_m: Some(noise_m.max(1e-12)),
         ..TurningOptions::default()
     };
     let tp = find_turning_points(t_s, x_m, &opts).ok()?;
     let t0 = tp.points.first()?.t_s;
-    Some(tp.points.iter().map(|p| (p.t_s - t0, p.x_m)).collect())
+    Some((t0, tp.points.iter().map(|p| (p.t_s - t0, p.x_m)).collect()))
 }
 
 /// The feature vector of a record whose release is at t = 0 (see [`turning_points`]);
@@ -263,7 +264,8 @@ mod tests {
                 s * d + (d0 - (2.0 * n + 1.0) * d) * (w * t).cos()
             })
             .collect();
-        let tps = turning_points(&t, &x, 1e-6).unwrap();
+        let (t0, tps) = turning_points(&t, &x, 1e-6).unwrap();
+        assert!(t0.abs() < 1e-3, "release at {t0}");
         let layout = Layout {
             n_turning: 8,
             window_s: 1.0,
@@ -279,7 +281,10 @@ mod tests {
             let got = f[n - 1].unwrap();
             assert!((got - want).abs() < 2e-5, "x_{n} = {got}, want {want}");
             let tc = f[8 + n - 1].unwrap();
-            assert!((tc - (n as f64 - 0.5) * 0.5).abs() < 2e-3, "crossing {n} at {tc}");
+            assert!(
+                (tc - (n as f64 - 0.5) * 0.5).abs() < 2e-3,
+                "crossing {n} at {tc}"
+            );
         }
         // A symmetric linear decay about 0 has zero local midline.
         for n in 1..8 {

@@ -17,8 +17,8 @@
 //!    each group of [`features::Group`], averaged over the groups; a record
 //!    of the simulated physics scores about 1. What counts as significant is
 //!    calibrated on the ensemble itself: each member is scored against the
-//!    others (leave one out), a log-normal is fitted to those scores, and
-//!    its 99th percentile is the threshold.
+//!    others (leave one out), a scaled chi-square is fitted to those scores
+//!    by their mean and variance, and its 99.5 % point is the threshold.
 //! 3. **Candidates.** Each catalogue entry ([`catalogue::Effect`]) is fitted
 //!    by Levenberg-Marquardt on the ensemble mean (common random numbers:
 //!    the same K arrangements at every parameter value), on half of the
@@ -47,7 +47,9 @@ pub mod shaker;
 
 use crate::config::Experiment;
 use crate::error::{Error, Result};
-use crate::friction::turning::{estimate_noise_m, find_turning_points, median_step, TurningOptions};
+use crate::friction::turning::{
+    estimate_noise_m, find_turning_points, median_step, TurningOptions,
+};
 use crate::friction::DecayRecord;
 use catalogue::{Effect, ParamSpec, CATALOGUE};
 use ensemble::{member_features, simulate_members, Member, Sampling, Stats, Z_MISSING};
@@ -114,7 +116,7 @@ pub struct Baseline {
 pub struct Discrepancy {
     /// Feature group (`turning_amplitudes`, ...).
     pub feature: String,
-    /// Whether it exceeds the ensemble's own scatter (99 % level).
+    /// Whether it exceeds the ensemble's own scatter (99.5 % level).
     pub significant: bool,
     /// RMS z over the group.
     pub rms_z: f64,
@@ -234,14 +236,28 @@ pub struct Diagnosis {
     pub plot: PlotData,
 }
 
-/// 99th percentile of a log-normal fitted to `v` (at least its maximum).
-fn threshold(v: &[f64]) -> f64 {
-    let logs: Vec<f64> = v.iter().map(|x| x.max(1e-12).ln()).collect();
-    let n = logs.len() as f64;
-    let mu = logs.iter().sum::<f64>() / n;
-    let sd = (logs.iter().map(|l| (l - mu) * (l - mu)).sum::<f64>() / (n - 1.0).max(1.0)).sqrt();
+/// The 99.5 % point of the distribution of a clean record's feature error,
+/// from the ensemble's leave-one-out scores `v` over `groups` feature groups.
+/// A feature error is a mean of squared z over correlated features, so it is
+/// modelled as a scaled chi-square, a chi2_nu / nu, with a the scores' mean.
+/// nu comes from their variance (nu = 2 mean^2 / var) but is at most
+/// `groups - 1`: the features within a group move together (a realisation
+/// that decays slowly has all its turning points high), and the amplitude
+/// and energy groups move together too, so a group is about one degree of
+/// freedom. Twelve leave-one-out scores see too little of the tail to set
+/// nu alone: on 40 clean records (`examples/diagnose_calibration`) the
+/// fitted nu alone gave 3 false alarms, this bound 1. The quantile is Wilson
+/// and Hilferty's cube-root approximation; never below the largest score.
+fn threshold(v: &[f64], groups: usize) -> f64 {
+    let n = v.len() as f64;
+    let mean = v.iter().sum::<f64>() / n;
+    let var = v.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / (n - 1.0).max(1.0);
+    let nu = (2.0 * mean * mean / var.max(1e-300)).clamp(1.0, (groups.max(2) - 1) as f64);
+    const Z995: f64 = 2.5758;
+    let c = 2.0 / (9.0 * nu);
+    let q = (1.0 - c + Z995 * c.sqrt()).powi(3);
     let max = v.iter().cloned().fold(0.0, f64::max);
-    (mu + 2.326 * sd).exp().max(max)
+    (mean * q).max(max)
 }
 
 /// Everything fixed once per diagnosis.
@@ -348,7 +364,12 @@ fn fit_effect(
             let t = std::time::Instant::now();
             let members = ctx.simulate(&exp, seeds)?;
             if std::env::var_os("GDAMP_DEBUG").is_some() {
-                eprintln!("{} {:?}: {:.2} s", effect.name(), nat, t.elapsed().as_secs_f64());
+                eprintln!(
+                    "{} {:?}: {:.2} s",
+                    effect.name(),
+                    nat,
+                    t.elapsed().as_secs_f64()
+                );
             }
             Ok(ctx.features_of(&members, scale))
         } else {
@@ -372,7 +393,11 @@ fn fit_effect(
         // Forward differences, stepping inwards at a bound.
         for (c, s) in spec.iter().enumerate() {
             let mut up = u.clone();
-            let h = if u[c] + s.step <= s.hi { s.step } else { -s.step };
+            let h = if u[c] + s.step <= s.hi {
+                s.step
+            } else {
+                -s.step
+            };
             up[c] += h;
             let rp = ctx.residuals(&eval(&up)?, spread);
             jac.set_column(c, &((rp - &r) / h));
@@ -458,7 +483,13 @@ fn natural_with_stderr(spec: &[ParamSpec], u: &[f64], su: &[f64]) -> (Vec<f64>, 
         .iter()
         .zip(&nat)
         .zip(su)
-        .map(|((s, v), e)| if s.log { std::f64::consts::LN_10 * v * e } else { *e })
+        .map(|((s, v), e)| {
+            if s.log {
+                std::f64::consts::LN_10 * v * e
+            } else {
+                *e
+            }
+        })
         .collect();
     (nat, se)
 }
@@ -567,12 +598,9 @@ pub fn diagnose(rec: &DecayRecord, exp: &Experiment, opts: &DiagnoseOptions) -> 
         .map(|i| opts.seed + 1_000_003 + i)
         .collect();
     let n_stages = 2 + opts.candidates.len() as u64;
-    let bar = opts.progress.then(|| {
-        crate::progress::bar(
-            opts.ensemble as u64 * (n_stages * 8),
-            "simulations",
-        )
-    });
+    let bar = opts
+        .progress
+        .then(|| crate::progress::bar(opts.ensemble as u64 * (n_stages * 8), "simulations"));
 
     let mut ctx = Context {
         defs: Vec::new(),
@@ -609,7 +637,7 @@ pub fn diagnose(rec: &DecayRecord, exp: &Experiment, opts: &DiagnoseOptions) -> 
             .iter()
             .map(|m| {
                 features::turning_points(&m.t_s, &m.x_m, prep.noise_m)
-                    .map(|t| strong_turning_points(&t, min_amp))
+                    .map(|(_, t)| strong_turning_points(&t, min_amp))
                     .unwrap_or(0)
             })
             .collect();
@@ -654,9 +682,7 @@ pub fn diagnose(rec: &DecayRecord, exp: &Experiment, opts: &DiagnoseOptions) -> 
         ctx.weight = ctx
             .defs
             .iter()
-            .map(|d| {
-                1.0 / (ng * *per_group.get(&d.group).unwrap_or(&1) as f64)
-            })
+            .map(|d| 1.0 / (ng * *per_group.get(&d.group).unwrap_or(&1) as f64))
             .collect();
     };
     set_layout(&mut ctx, &members);
@@ -701,8 +727,25 @@ pub fn diagnose(rec: &DecayRecord, exp: &Experiment, opts: &DiagnoseOptions) -> 
     let z0 = base_stats.z(&ctx.measured);
     let score_all = ensemble::score(&z0, &ctx.defs, &ctx.all_set);
     let score_held = ensemble::score(&z0, &ctx.defs, &ctx.held_set);
-    let tau_all = threshold(&base_stats.leave_one_out(&ctx.defs, &ctx.all_set));
-    let tau_held = threshold(&base_stats.leave_one_out(&ctx.defs, &ctx.held_set));
+    let n_groups = |set: &[bool]| {
+        let mut g: Vec<Group> = ctx
+            .defs
+            .iter()
+            .zip(set)
+            .filter(|(_, &s)| s)
+            .map(|(d, _)| d.group)
+            .collect();
+        g.dedup();
+        g.len()
+    };
+    let tau_all = threshold(
+        &base_stats.leave_one_out(&ctx.defs, &ctx.all_set),
+        n_groups(&ctx.all_set),
+    );
+    let tau_held = threshold(
+        &base_stats.leave_one_out(&ctx.defs, &ctx.held_set),
+        n_groups(&ctx.held_set),
+    );
     let significant = score_all > tau_all;
     let chi2 = |z: &[Option<f64>]| z.iter().flatten().map(|z| z * z).sum::<f64>();
     let n_feat = z0.iter().flatten().count().max(1) as f64;
@@ -737,8 +780,16 @@ pub fn diagnose(rec: &DecayRecord, exp: &Experiment, opts: &DiagnoseOptions) -> 
             let all = ensemble::score(&z, &ctx.defs, &ctx.all_set);
             candidates.push(Candidate {
                 name: effect.name().to_string(),
-                params: spec.iter().map(|s| s.name.to_string()).zip(nat.iter().copied()).collect(),
-                stderr: spec.iter().map(|s| s.name.to_string()).zip(se.iter().copied()).collect(),
+                params: spec
+                    .iter()
+                    .map(|s| s.name.to_string())
+                    .zip(nat.iter().copied())
+                    .collect(),
+                stderr: spec
+                    .iter()
+                    .map(|s| s.name.to_string())
+                    .zip(se.iter().copied())
+                    .collect(),
                 heldout_error: held.sqrt(),
                 delta_bic: chi2(&z) + spec.len() as f64 * n_feat.ln() - chi2_base,
                 feature_error: all,
@@ -797,9 +848,9 @@ pub fn diagnose(rec: &DecayRecord, exp: &Experiment, opts: &DiagnoseOptions) -> 
         let fresh_stats = ctx.features_of(&fresh_members, scale);
         let after = ensemble::score(&fresh_stats.z(&ctx.measured), &ctx.defs, &ctx.held_set).sqrt();
         let before = score_held.sqrt();
-        plot.example_extended = fresh_members.first().map(|m| {
-            (m.t_s.iter().map(|t| t * scale).collect(), m.x_m.clone())
-        });
+        plot.example_extended = fresh_members
+            .first()
+            .map(|m| (m.t_s.iter().map(|t| t * scale).collect(), m.x_m.clone()));
         plot.extended = Some(fresh_stats);
         (
             cause,
@@ -863,7 +914,7 @@ fn discrepancies(ctx: &Context, st: &Stats, z: &[Option<f64>]) -> Vec<Discrepanc
             continue;
         }
         let s = ensemble::score(z, &ctx.defs, &only);
-        let tau = threshold(&st.leave_one_out(&ctx.defs, &only));
+        let tau = threshold(&st.leave_one_out(&ctx.defs, &only), 2);
         let jmax = *idx
             .iter()
             .max_by(|&&a, &&b| z[a].unwrap().abs().total_cmp(&z[b].unwrap().abs()))
@@ -898,9 +949,10 @@ fn discrepancies(ctx: &Context, st: &Stats, z: &[Option<f64>]) -> Vec<Discrepanc
             }
             Group::ZeroCrossings => {
                 let d = mean(&diffs);
-                let last = idx.iter().rev().find_map(|&j| {
-                    Some((ctx.measured[j]?, st.mean[j]?, ctx.defs[j].index))
-                });
+                let last = idx
+                    .iter()
+                    .rev()
+                    .find_map(|&j| Some((ctx.measured[j]?, st.mean[j]?, ctx.defs[j].index)));
                 let freq = last
                     .map(|(m, e, n)| {
                         let _ = n;

@@ -16,7 +16,6 @@ use super::cells::{Grid, MinTree};
 use super::motion::{BoxMotion, BoxState};
 use super::roots::{conservative_step, earliest_wall_root_from, pair_time, rising_root, WallHit};
 
-
 /// Below this normal approach speed a contact is resting, not colliding (m/s).
 pub const ZENO_BELOW_M_S: f64 = 1e-6;
 /// The separation speed a resting contact is given (m/s).
