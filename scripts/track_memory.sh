@@ -8,6 +8,12 @@
 #   scripts/track_memory.sh [N] [WORKDIR]     (default N = 10000, WORKDIR = /tmp/gdamp_mem)
 #
 # Needs GNU time (`apt-get install time`) and about N x 0.65 MB of disk.
+#
+# Measured 2026-12-12 (2 shared cores, load average about 10; 120 beads per
+# frame, box finder on): peak RSS 18.7 MiB for 500 frames, 19.3 MiB for
+# 2,000 and 21.3 MiB for 10,000 (6.3 GB of PNG, 1.2 million detections,
+# 9 min wall): flat in the number of frames. Frames are decoded and measured
+# 64 at a time and the linker keeps only live tracks.
 set -euo pipefail
 n="${1:-10000}"
 work="${2:-/tmp/gdamp_mem}"
