@@ -321,6 +321,89 @@ fn edge_map_typed<T: Level>(px: &[T], w: usize, h: usize, thr_raw: f64) -> EdgeM
     EdgeMap { edges, row_start }
 }
 
+/// The 8-bit edge map: the same Sobel components and threshold as
+/// [`edge_map_typed`], in 16-bit lanes (|component| <= 4 * 255), with the
+/// squared magnitude in 32 bits, so that twice as many pixels go in a vector.
+#[inline(always)]
+fn edge_map_u8_body(px: &[u8], w: usize, h: usize, thr_raw: f64) -> EdgeMap {
+    let thr2 = (thr_raw * thr_raw).min(i32::MAX as f64) as i32;
+    let mut edges = Vec::with_capacity(w * h / 32);
+    let mut row_start = vec![0usize; h + 1];
+    let (mut gx, mut gy) = (vec![0i16; w], vec![0i16; w]);
+    let mut hot = vec![0u8; w];
+    for r in 0..h {
+        row_start[r] = edges.len();
+        if r == 0 || r + 1 >= h || w < 3 {
+            continue;
+        }
+        let (up, mid, dn) = (
+            &px[(r - 1) * w..r * w],
+            &px[r * w..(r + 1) * w],
+            &px[(r + 1) * w..(r + 2) * w],
+        );
+        let n = w - 2;
+        let (u0, u1, u2) = (&up[..n], &up[1..n + 1], &up[2..n + 2]);
+        let (m0, m2) = (&mid[..n], &mid[2..n + 2]);
+        let (d0, d1, d2) = (&dn[..n], &dn[1..n + 1], &dn[2..n + 2]);
+        let (gxs, gys, hs) = (&mut gx[1..n + 1], &mut gy[1..n + 1], &mut hot[1..n + 1]);
+        for k in 0..n {
+            let i = |v: u8| v as i16;
+            let x = (i(u2[k]) + 2 * i(m2[k]) + i(d2[k])) - (i(u0[k]) + 2 * i(m0[k]) + i(d0[k]));
+            let y = (i(d0[k]) + 2 * i(d1[k]) + i(d2[k])) - (i(u0[k]) + 2 * i(u1[k]) + i(u2[k]));
+            gxs[k] = x;
+            gys[k] = y;
+            let m = (x as i32) * (x as i32) + (y as i32) * (y as i32);
+            hs[k] = (m > thr2) as u8;
+        }
+        for (c0, chunk) in hot.chunks(32).enumerate() {
+            if chunk.iter().fold(0u8, |a, &b| a | b) == 0 {
+                continue;
+            }
+            for (k, &b) in chunk.iter().enumerate() {
+                if b != 0 {
+                    let c = c0 * 32 + k;
+                    edges.push(Edge {
+                        x: c as u32,
+                        y: r as u32,
+                        gx: gx[c] as i32,
+                        gy: gy[c] as i32,
+                    });
+                }
+            }
+        }
+    }
+    row_start[h] = edges.len();
+    EdgeMap { edges, row_start }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn edge_map_u8_avx2(px: &[u8], w: usize, h: usize, thr_raw: f64) -> EdgeMap {
+    edge_map_u8_body(px, w, h, thr_raw)
+}
+
+/// Whether the CPU has AVX2 (the vectorised loops are compiled twice, with
+/// and without it; both compute exactly the same values).
+pub(crate) fn has_avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+fn edge_map_u8(px: &[u8], w: usize, h: usize, thr_raw: f64) -> EdgeMap {
+    #[cfg(target_arch = "x86_64")]
+    if has_avx2() {
+        // SAFETY: the CPU has AVX2
+        return unsafe { edge_map_u8_avx2(px, w, h, thr_raw) };
+    }
+    edge_map_u8_body(px, w, h, thr_raw)
+}
+
 /// The edge threshold actually used, in raw Sobel units (8x grey levels per px).
 fn raw_threshold(frame: &GrayFrame, opts: &HoughOptions) -> f64 {
     let (w, h) = (frame.width, frame.height);
@@ -340,7 +423,7 @@ fn raw_threshold(frame: &GrayFrame, opts: &HoughOptions) -> f64 {
 pub(crate) fn edge_map(frame: &GrayFrame, thr_raw: f64) -> EdgeMap {
     let (w, h) = (frame.width, frame.height);
     match &frame.pixels {
-        Pixels::U8(p) => edge_map_typed(p, w, h, thr_raw),
+        Pixels::U8(p) => edge_map_u8(p, w, h, thr_raw),
         Pixels::U16(p) => edge_map_typed(p, w, h, thr_raw),
     }
 }
@@ -409,15 +492,30 @@ fn find_peaks(
     min_dist: f64,
     polarity: Polarity,
 ) -> Vec<Peak> {
+    let mut seen = vec![false; w * h];
+    find_peaks_with(acc, w, h, min_votes, min_dist, polarity, &mut seen)
+}
+
+/// [`find_peaks`] with a caller's `seen` map (`w * h` falses on entry; left
+/// all false again on return).
+fn find_peaks_with(
+    acc: &[u16],
+    w: usize,
+    h: usize,
+    min_votes: u32,
+    min_dist: f64,
+    polarity: Polarity,
+    seen: &mut [bool],
+) -> Vec<Peak> {
     // A cell whose 3x3 sum reaches min_votes has a neighbour holding at least
     // min_votes / 9: visit only the neighbourhoods of such cells (exact, and
     // cheap because votes are concentrated).
     let cell_min = (min_votes / 9).max(1) as u16;
-    let mut seen = vec![false; w * h];
+    let mut touched: Vec<usize> = Vec::new();
     let mut cands: Vec<(u32, usize)> = Vec::new();
     for (r, row) in acc.chunks(w).enumerate() {
         for (c0, chunk) in row.chunks(16).enumerate() {
-            if chunk.iter().all(|&v| v < cell_min) {
+            if chunk_max(chunk) < cell_min {
                 continue;
             }
             for (k, &v) in chunk.iter().enumerate() {
@@ -428,6 +526,7 @@ fn find_peaks(
                             let i = rr * w + cc;
                             if !seen[i] {
                                 seen[i] = true;
+                                touched.push(i);
                                 let s = sum3(acc, w, h, cc, rr);
                                 if s >= min_votes {
                                     cands.push((s, i));
@@ -439,9 +538,19 @@ fn find_peaks(
             }
         }
     }
+    for i in touched {
+        seen[i] = false;
+    }
     // strongest first; ties by raster index so the order is deterministic
     cands.sort_unstable_by(|a, b| b.0.cmp(&a.0).then(a.1.cmp(&b.1)));
     nms(cands, w, min_dist, polarity)
+}
+
+/// Largest count of a chunk (a max-fold vectorises; `all` with its early
+/// exit does not).
+#[inline(always)]
+fn chunk_max(chunk: &[u16]) -> u16 {
+    chunk.iter().fold(0u16, |a, &v| a.max(v))
 }
 
 /// Greedy non-maximum suppression of candidates sorted strongest first;
@@ -561,15 +670,29 @@ pub(crate) fn coarse_circles(
         .max(3.0) as u32;
     let min_dist = opts.min_distance_px.unwrap_or(0.75 * rmin);
     let mut out = Vec::new();
-    let mut acc = vec![0u16; w * h];
+    // the vote map and the peak finder's `seen` map are reused across the
+    // frames a thread measures (allocating them afresh costs page faults)
+    thread_local! {
+        static MAPS: std::cell::RefCell<(Vec<u16>, Vec<bool>)> = const {
+            std::cell::RefCell::new((Vec::new(), Vec::new()))
+        };
+    }
+    let mut maps = MAPS.with(|m| m.take());
+    let (acc, seen) = (&mut maps.0, &mut maps.1);
+    acc.clear();
+    acc.resize(w * h, 0);
+    if seen.len() != w * h {
+        seen.clear();
+        seen.resize(w * h, false);
+    }
     for (k, &pol) in polarities.iter().enumerate() {
         if k > 0 {
             acc.iter_mut().for_each(|v| *v = 0);
         }
         let sign = if pol == Polarity::Dark { -1.0 } else { 1.0 };
-        vote(&em.edges, w, h, &radii, sign, &mut acc);
-        for p in find_peaks(&acc, w, h, min_votes, min_dist, pol) {
-            let (cx, cy) = vote_centroid(&acc, w, h, &p, (0.35 * rmin).max(2.0));
+        vote(&em.edges, w, h, &radii, sign, acc);
+        for p in find_peaks_with(acc, w, h, min_votes, min_dist, pol, seen) {
+            let (cx, cy) = vote_centroid(acc, w, h, &p, (0.35 * rmin).max(2.0));
             let r = if radii.len() == 1 {
                 rmin
             } else {
@@ -584,6 +707,7 @@ pub(crate) fn coarse_circles(
             });
         }
     }
+    MAPS.with(|m| m.replace(maps));
     if polarities.len() == 2 {
         out = drop_opposite_overlaps(out);
     }
@@ -859,7 +983,7 @@ fn refine_disc_reference(
     // the pixels are gathered once around the start, wide enough for the
     // band, and again only if the centre wanders off
     let margin = 2.0;
-    let mut gathered_at = (cx, cy, r);
+    let mut gathered_at = (cx, cy, r, wr);
     let gather_band = |r: f64, wr: f64| (r - 1.5 - wr - margin, r + 1.5 + wr + margin);
     let (lo, hi) = gather_band(r, wr);
     gather_reference(frame, cx, cy, lo, hi, neigh, &mut px);
@@ -867,11 +991,15 @@ fn refine_disc_reference(
     let mut rows: Vec<[f64; 6]> = Vec::with_capacity(px.len());
     for iter in 0..15 {
         let band = 1.5 + wr;
-        let (g0, g1, g2) = gathered_at;
-        if ((cx - g0).powi(2) + (cy - g1).powi(2)).sqrt() + (r - g2).abs() > margin - 0.25 {
+        let (g0, g1, g2, g3) = gathered_at;
+        // the band (which widens with the edge width) must stay inside
+        // the gathered annulus
+        if ((cx - g0).powi(2) + (cy - g1).powi(2)).sqrt() + (r - g2).abs() + (wr - g3).abs()
+            > margin - 0.25
+        {
             let (lo, hi) = gather_band(r, wr);
             gather_reference(frame, cx, cy, lo, hi, neigh, &mut px);
-            gathered_at = (cx, cy, r);
+            gathered_at = (cx, cy, r, wr);
         }
         res.clear();
         rows.clear();

@@ -1,39 +1,61 @@
 //! The fast sub-pixel refinement of [`super::hough::detect_circles`].
 //!
-//! It computes exactly what the slow reference
-//! ([`super::hough::refine_all_reference`]) computes, bit for bit: the same
-//! pixels in the same order, the same sums in the same order, the same
-//! Gauss-Newton steps. It is faster because it
+//! It fits the same disc model, to the same pixels, with the same two-pass
+//! masking scheme and the same Gauss-Newton steps with Huber weights as the
+//! slow reference ([`super::hough::refine_all_reference`]), but
 //!
-//! * finds each candidate's neighbours in a grid of buckets instead of
-//!   scanning every other candidate (O(n) instead of O(n^2) per frame);
-//! * gathers an annulus row by row over the columns the annulus can reach,
-//!   instead of testing every pixel of its bounding square, and tests the mask
-//!   only against the neighbours that reach the square;
-//! * skips the square root of pixels that are clearly outside the fitted band;
-//! * adds only the non-zero Jacobian terms of the pixels on the flat parts of
-//!   the model (about four in five of the band), whose Jacobian row is
-//!   `[0, 0, 0, 1, e, 0]` with e = 0 or 1: skipped terms are exact zeros, so
-//!   the sums are unchanged;
-//! * reuses its buffers across discs instead of allocating per disc.
+//! * in single precision, over pixels stored as structure-of-arrays
+//!   (offsets from the point they were gathered around, so the f32 offsets
+//!   stay small and exact to about 1e-6 px), eight pixels at a time with
+//!   lane-wise accumulators that the compiler vectorises (AVX2 where the CPU
+//!   has it, chosen at run time; the arithmetic and its order are the same
+//!   either way, so the results are too);
+//! * with every pixel's terms computed branch-free (flat and ramp pixels
+//!   alike, out-of-band pixels get weight 0);
+//! * gathering a narrower annulus (1 px of margin instead of 2), which is
+//!   gathered again when the centre, radius or edge width have moved by more
+//!   than 0.75 px in all (the reference does not look at the width);
+//! * finding each candidate's neighbours in a grid of buckets instead of
+//!   scanning every other candidate, and reusing buffers across discs.
+//!
+//! The f32 sums differ from the reference's f64 ones in the last digits, so
+//! the result is not bit-identical: the tests require it to agree with the
+//! reference to 1e-4 px (measured: about 1e-6 px; the fit's own noise is
+//! some 0.005 px on clean frames).
 
 use super::hough::CellMap;
-use super::hough::{dist2, median_of, solve6, Detection, HoughOptions};
+use super::hough::{dist2, has_avx2, median_of, solve6, Detection, HoughOptions};
 use crate::render::frames::{GrayFrame, Pixels, Polarity};
 
-/// Buffers reused across the discs of one frame.
+/// Pixels per lane group of the vectorised loops.
+const LANES: usize = 8;
+/// Offset of the padding pixels: far outside any band, so their weight is 0.
+const FAR: f32 = 1.0e4;
+
+/// Buffers reused across the discs of one frame. The gathered pixels are
+/// stored as offsets (x - x0, y - y0) from the point (x0, y0) they were
+/// gathered around, and levels, padded to a multiple of [`LANES`].
 #[derive(Default)]
 struct Scratch {
-    px: Vec<(f64, f64, f64)>,
+    xs: Vec<f32>,
+    ys: Vec<f32>,
+    vs: Vec<f32>,
     vals: Vec<f64>,
-    res: Vec<f64>,
-    /// Jacobian rows of the band pixels (only used where the residuals must
-    /// be known before the weights).
-    rows: Vec<[f64; 6]>,
-    /// Kind of each row: 0 flat at e = 0, 1 flat at e = 1, 2 on the ramp.
-    kind: Vec<u8>,
-    keys: Vec<u64>,
+    keys: Vec<u32>,
+    /// The neighbours whose masks reach the gathered square, and those
+    /// reaching the current row.
     neigh: Vec<(f64, f64, f64)>,
+    row_neigh: Vec<(f64, f64, f64)>,
+}
+
+impl Scratch {
+    fn pad(&mut self) {
+        while self.xs.len() % LANES != 0 {
+            self.xs.push(FAR);
+            self.ys.push(FAR);
+            self.vs.push(0.0);
+        }
+    }
 }
 
 /// Candidates near each other (the reference's `near`), found through a grid
@@ -144,18 +166,18 @@ pub(crate) fn refine_all(
     out
 }
 
-/// The reference's median of the levels of `px` (the value of rank len/2),
+/// The reference's median of the levels `vs` (the value of rank len/2),
 /// by counting for 8-bit levels.
-fn level_median(px: &[(f64, f64, f64)], vals: &mut Vec<f64>, eight: bool) -> Option<f64> {
-    if px.is_empty() {
+fn level_median(vs: &[f32], vals: &mut Vec<f64>, eight: bool) -> Option<f64> {
+    if vs.is_empty() {
         return None;
     }
     if eight {
         let mut hist = [0u32; 256];
-        for p in px {
-            hist[p.2 as usize & 255] += 1;
+        for &v in vs {
+            hist[v as usize & 255] += 1;
         }
-        let mid = px.len() / 2;
+        let mid = vs.len() / 2;
         let mut seen = 0usize;
         for (v, &c) in hist.iter().enumerate() {
             seen += c as usize;
@@ -166,7 +188,7 @@ fn level_median(px: &[(f64, f64, f64)], vals: &mut Vec<f64>, eight: bool) -> Opt
         None
     } else {
         vals.clear();
-        vals.extend(px.iter().map(|p| p.2));
+        vals.extend(vs.iter().map(|&v| v as f64));
         median_of(vals)
     }
 }
@@ -178,10 +200,9 @@ fn masked(x: f64, y: f64, neigh: &[(f64, f64, f64)]) -> bool {
         .any(|&(nx, ny, nr)| (x - nx).powi(2) + (y - ny).powi(2) < (nr + 1.0).powi(2))
 }
 
-/// The reference's `gather`: unmasked pixels (x, y, level) with
-/// `lo <= rho <= hi` from (cx, cy), in raster order. `neigh` is filtered
-/// into `sc_neigh` to those whose mask reaches the search square.
-#[allow(clippy::too_many_arguments)]
+/// The reference's `gather`: unmasked pixels with `lo <= rho <= hi` from
+/// (cx, cy), in raster order, into `sc.xs`, `sc.ys` (offsets from (cx, cy))
+/// and `sc.vs` (levels), unpadded.
 fn gather(
     frame: &GrayFrame,
     cx: f64,
@@ -189,18 +210,17 @@ fn gather(
     lo: f64,
     hi: f64,
     neigh: &[(f64, f64, f64)],
-    sc_neigh: &mut Vec<(f64, f64, f64)>,
-    out: &mut Vec<(f64, f64, f64)>,
+    sc: &mut Scratch,
 ) {
     match &frame.pixels {
-        Pixels::U8(p) => gather_typed(p, frame, cx, cy, lo, hi, neigh, sc_neigh, out),
-        Pixels::U16(p) => gather_typed(p, frame, cx, cy, lo, hi, neigh, sc_neigh, out),
+        Pixels::U8(p) => gather_typed(p, frame, cx, cy, lo, hi, neigh, sc),
+        Pixels::U16(p) => gather_typed(p, frame, cx, cy, lo, hi, neigh, sc),
     }
 }
 
 #[allow(clippy::too_many_arguments)]
 #[inline]
-fn gather_typed<T: Copy + Into<f64>>(
+fn gather_typed<T: Copy + Into<f32>>(
     pix: &[T],
     frame: &GrayFrame,
     cx: f64,
@@ -208,16 +228,17 @@ fn gather_typed<T: Copy + Into<f64>>(
     lo: f64,
     hi: f64,
     neigh: &[(f64, f64, f64)],
-    sc_neigh: &mut Vec<(f64, f64, f64)>,
-    out: &mut Vec<(f64, f64, f64)>,
+    sc: &mut Scratch,
 ) {
-    out.clear();
+    sc.xs.clear();
+    sc.ys.clear();
+    sc.vs.clear();
     let (w, h) = (frame.width as i64, frame.height as i64);
     let k = hi.ceil() as i64 + 1;
     let (c0, r0) = (cx.round() as i64, cy.round() as i64);
     let (lo2, hi2) = (lo.max(0.0).powi(2), hi * hi);
     // neighbours whose mask disc reaches the search square
-    sc_neigh.clear();
+    sc.neigh.clear();
     let (bx0, bx1) = ((c0 - k) as f64, (c0 + k) as f64);
     let (by0, by1) = ((r0 - k) as f64, (r0 + k) as f64);
     for &(nx, ny, nr) in neigh {
@@ -225,46 +246,235 @@ fn gather_typed<T: Copy + Into<f64>>(
         let qy = ny.clamp(by0, by1);
         let reach = nr + 2.0;
         if (qx - nx).powi(2) + (qy - ny).powi(2) <= reach * reach {
-            sc_neigh.push((nx, ny, nr));
+            sc.neigh.push((nx, ny, nr));
         }
     }
-    let neigh = &sc_neigh[..];
     let (cmin, cmax) = ((c0 - k).max(0), (c0 + k).min(w - 1));
+    let Scratch {
+        xs,
+        ys,
+        vs,
+        neigh,
+        row_neigh,
+        ..
+    } = sc;
     for rr in (r0 - k).max(0)..=(r0 + k).min(h - 1) {
         let dy = rr as f64 - cy;
-        let dy2 = dy * dy;
-        if dy2 > hi2 * (1.0 + 1e-12) + 1e-12 {
+        // the reference's test, d2 = dx^2 + dy^2 with lo2 <= d2 <= hi2, is
+        // monotone in |dx|: the row's pixels are the columns of [a, b] less
+        // the hole (ha, hb), found exactly from a square-root first guess
+        let d2 = |c: i64| {
+            let dx = c as f64 - cx;
+            dx * dx + dy * dy
+        };
+        // the integer column nearest cx has the smallest d2 of the row
+        let cm = cx.round() as i64;
+        if d2(cm) > hi2 {
             continue;
         }
-        // columns that can satisfy d2 <= hi2 (one px of slack each side)
-        let s = (hi2 - dy2).max(0.0).sqrt();
-        let a = ((cx - s).floor() as i64 - 1).max(cmin);
-        let b = ((cx + s).ceil() as i64 + 1).min(cmax);
-        // columns surely inside the hole d2 < lo2 (one px of slack each side)
-        let (ha, hb) = if lo2 > dy2 {
-            let t = (lo2 - dy2).sqrt();
-            ((cx - t).ceil() as i64 + 1, (cx + t).floor() as i64 - 1)
+        let s = (hi2 - dy * dy).max(0.0).sqrt();
+        let mut a = ((cx - s).ceil() as i64).min(cm);
+        while d2(a) > hi2 {
+            a += 1;
+        }
+        while d2(a - 1) <= hi2 {
+            a -= 1;
+        }
+        let mut b = ((cx + s).floor() as i64).max(cm);
+        while d2(b) > hi2 {
+            b -= 1;
+        }
+        while d2(b + 1) <= hi2 {
+            b += 1;
+        }
+        let (a, b) = (a.max(cmin), b.min(cmax));
+        if a > b {
+            continue;
+        }
+        // the hole: columns with d2 < lo2, an interval around cm or empty
+        let (ha, hb) = if d2(cm) < lo2 {
+            let t = (lo2 - dy * dy).max(0.0).sqrt();
+            let mut ha = ((cx - t).floor() as i64).min(cm);
+            while d2(ha) >= lo2 {
+                ha += 1;
+            }
+            while d2(ha - 1) < lo2 {
+                ha -= 1;
+            }
+            let mut hb = ((cx + t).ceil() as i64).max(cm);
+            while d2(hb) >= lo2 {
+                hb -= 1;
+            }
+            while d2(hb + 1) < lo2 {
+                hb += 1;
+            }
+            (ha, hb)
         } else {
             (1, 0)
         };
+        // neighbours whose mask reaches this row
+        row_neigh.clear();
+        row_neigh.extend(
+            neigh
+                .iter()
+                .filter(|&&(_, ny, nr)| (rr as f64 - ny).abs() < nr + 1.0),
+        );
         let row = &pix[rr as usize * w as usize..(rr as usize + 1) * w as usize];
-        let mut cc = a;
-        while cc <= b {
-            if cc >= ha && cc <= hb {
-                cc = hb + 1;
+        let spans = if ha <= hb {
+            [(a, b.min(ha - 1)), (a.max(hb + 1), b)]
+        } else {
+            [(a, b), (1, 0)]
+        };
+        for (s0, s1) in spans {
+            if s0 > s1 {
                 continue;
             }
-            let dx = cc as f64 - cx;
-            let d2 = dx * dx + dy * dy;
-            if d2 >= lo2 && d2 <= hi2 && !masked(cc as f64, rr as f64, neigh) {
-                out.push((cc as f64, rr as f64, row[cc as usize].into()));
+            if row_neigh.is_empty() {
+                xs.extend((s0..=s1).map(|c| (c as f64 - cx) as f32));
+                ys.extend(std::iter::repeat_n(dy as f32, (s1 - s0 + 1) as usize));
+                vs.extend(row[s0 as usize..=s1 as usize].iter().map(|&v| v.into()));
+            } else {
+                for c in s0..=s1 {
+                    if !masked(c as f64, rr as f64, row_neigh) {
+                        xs.push((c as f64 - cx) as f32);
+                        ys.push(dy as f32);
+                        vs.push(row[c as usize].into());
+                    }
+                }
             }
-            cc += 1;
         }
     }
 }
 
-/// The reference's `refine_disc`, step for step.
+/// The current disc model, in the frame of the gathered offsets.
+#[derive(Debug, Clone, Copy)]
+struct Model {
+    /// Centre minus the gathering point (px).
+    ox: f32,
+    oy: f32,
+    r: f32,
+    /// Half-width of the fitted band around the rim (px).
+    band: f32,
+    inv_wr: f32,
+    bg: f32,
+    amp: f32,
+}
+
+/// One pixel's terms: (in band 0/1, e, ramp 0/1, residual, unit normal x,
+/// unit normal y, u). Branch-free so that eight pixels go in one vector.
+#[inline(always)]
+fn pixel(m: &Model, x: f32, y: f32, v: f32) -> (f32, f32, f32, f32, f32, f32, f32) {
+    let dx = x - m.ox;
+    let dy = y - m.oy;
+    let rho = (dx * dx + dy * dy).sqrt();
+    let inb = ((rho - m.r).abs() <= m.band && rho > 1e-6) as u32 as f32;
+    let u = (m.r - rho) * m.inv_wr;
+    // the reference's e: 0 for u <= -1/2, 1 for u >= 1/2, u + 1/2 between
+    let e = (u + 0.5).max(0.0).min(1.0);
+    let ramp = (u > -0.5 && u < 0.5) as u32 as f32;
+    let rv = v - (m.bg + m.amp * e);
+    let inv_rho = 1.0 / rho.max(1e-6);
+    (inb, e, ramp, rv, dx * inv_rho, dy * inv_rho, u)
+}
+
+/// |residual| bit patterns of the band pixels into `keys` (+inf for the
+/// others, which sort last); returns the number of band pixels.
+#[inline(always)]
+fn residuals_body(xs: &[f32], ys: &[f32], vs: &[f32], m: &Model, keys: &mut [u32]) -> usize {
+    let mut cnt = [0u32; LANES];
+    for (((x, y), v), k) in xs
+        .chunks_exact(LANES)
+        .zip(ys.chunks_exact(LANES))
+        .zip(vs.chunks_exact(LANES))
+        .zip(keys.chunks_exact_mut(LANES))
+    {
+        for l in 0..LANES {
+            let (inb, _, _, rv, _, _, _) = pixel(m, x[l], y[l], v[l]);
+            k[l] = if inb > 0.0 {
+                rv.abs().to_bits()
+            } else {
+                f32::INFINITY.to_bits()
+            };
+            cnt[l] += inb as u32;
+        }
+    }
+    cnt.iter().sum::<u32>() as usize
+}
+
+/// Normal equations of the Huber-weighted Gauss-Newton step: the 21 upper
+/// entries of J^T W J row by row, then J^T W r, then the band pixel count.
+/// Jacobian row of a pixel: `[g nx, g ny, g, 1, e, -g u]` with
+/// g = amp / w on the ramp and 0 on the flat parts.
+#[inline(always)]
+fn normal_body(xs: &[f32], ys: &[f32], vs: &[f32], m: &Model, kh: f32) -> [f64; 28] {
+    let mut acc = [[0.0f32; LANES]; 28];
+    let ga = m.amp * m.inv_wr;
+    for ((x, y), v) in xs
+        .chunks_exact(LANES)
+        .zip(ys.chunks_exact(LANES))
+        .zip(vs.chunks_exact(LANES))
+    {
+        for l in 0..LANES {
+            let (inb, e, ramp, rv, nx, ny, u) = pixel(m, x[l], y[l], v[l]);
+            // Huber weight: 1 within kh, kh/|r| beyond (kh/0 = inf -> 1)
+            let wt = (kh / rv.abs()).min(1.0) * inb;
+            let g = ga * ramp;
+            let j = [g * nx, g * ny, g, 1.0, e, -g * u];
+            let mut k = 0;
+            for a in 0..6 {
+                let wa = wt * j[a];
+                for b in a..6 {
+                    acc[k][l] += wa * j[b];
+                    k += 1;
+                }
+            }
+            for a in 0..6 {
+                acc[21 + a][l] += wt * j[a] * rv;
+            }
+            acc[27][l] += inb;
+        }
+    }
+    let mut out = [0.0f64; 28];
+    for (o, a) in out.iter_mut().zip(&acc) {
+        *o = a.iter().map(|&v| v as f64).sum();
+    }
+    out
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn residuals_avx2(xs: &[f32], ys: &[f32], vs: &[f32], m: &Model, keys: &mut [u32]) -> usize {
+    residuals_body(xs, ys, vs, m, keys)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn normal_avx2(xs: &[f32], ys: &[f32], vs: &[f32], m: &Model, kh: f32) -> [f64; 28] {
+    normal_body(xs, ys, vs, m, kh)
+}
+
+fn residuals(sc: &mut Scratch, m: &Model, avx2: bool) -> usize {
+    sc.keys.resize(sc.xs.len(), 0);
+    #[cfg(target_arch = "x86_64")]
+    if avx2 {
+        // SAFETY: the CPU has AVX2 (checked by the caller via has_avx2)
+        return unsafe { residuals_avx2(&sc.xs, &sc.ys, &sc.vs, m, &mut sc.keys) };
+    }
+    let _ = avx2;
+    residuals_body(&sc.xs, &sc.ys, &sc.vs, m, &mut sc.keys)
+}
+
+fn normal(sc: &Scratch, m: &Model, kh: f32, avx2: bool) -> [f64; 28] {
+    #[cfg(target_arch = "x86_64")]
+    if avx2 {
+        // SAFETY: the CPU has AVX2 (checked by the caller via has_avx2)
+        return unsafe { normal_avx2(&sc.xs, &sc.ys, &sc.vs, m, kh) };
+    }
+    let _ = avx2;
+    normal_body(&sc.xs, &sc.ys, &sc.vs, m, kh)
+}
+
+/// The reference's `refine_disc`, in single precision (see the module docs).
 fn refine_disc(
     frame: &GrayFrame,
     d: &Detection,
@@ -272,15 +482,7 @@ fn refine_disc(
     opts: &HoughOptions,
     sc: &mut Scratch,
 ) -> Option<Detection> {
-    let Scratch {
-        px,
-        vals,
-        res,
-        rows,
-        kind,
-        keys,
-        neigh: scn,
-    } = sc;
+    let avx2 = has_avx2();
     let (mut cx, mut cy, mut r) = (d.x_px, d.y_px, d.r_px);
     let sign = if d.polarity == Polarity::Dark {
         -1.0
@@ -288,111 +490,75 @@ fn refine_disc(
         1.0
     };
     let eight = matches!(frame.pixels, Pixels::U8(_));
-    gather(frame, cx, cy, r + 1.5, r + 3.0, neigh, scn, px);
-    let mut bg = level_median(px, vals, eight)?;
-    gather(frame, cx, cy, 0.0, (r - 1.5).max(0.8), neigh, scn, px);
-    let inner = level_median(px, vals, eight)?;
+    // initial levels: medians outside and inside the rim
+    gather(frame, cx, cy, r + 1.5, r + 3.0, neigh, sc);
+    let mut bg = level_median(&sc.vs, &mut sc.vals, eight)?;
+    gather(frame, cx, cy, 0.0, (r - 1.5).max(0.8), neigh, sc);
+    let inner = level_median(&sc.vs, &mut sc.vals, eight)?;
     let mut amp = inner - bg;
     if amp * sign <= 0.0 {
         return None;
     }
     let mut wr = 1.0f64;
     let mut scale = f64::INFINITY;
-    let margin = 2.0;
-    let mut gathered_at = (cx, cy, r);
-    let gather_band = |r: f64, wr: f64| (r - 1.5 - wr - margin, r + 1.5 + wr + margin);
-    let (lo, hi) = gather_band(r, wr);
-    gather(frame, cx, cy, lo, hi, neigh, scn, px);
+    // the band is gathered with this margin, and again once the model has
+    // moved by more than the margin less a quarter pixel
+    let margin = 1.0;
+    let mut at: Option<(f64, f64, f64, f64)> = None;
     for iter in 0..15 {
         let band = 1.5 + wr;
-        let (g0, g1, g2) = gathered_at;
-        if ((cx - g0).powi(2) + (cy - g1).powi(2)).sqrt() + (r - g2).abs() > margin - 0.25 {
-            let (lo, hi) = gather_band(r, wr);
-            gather(frame, cx, cy, lo, hi, neigh, scn, px);
-            gathered_at = (cx, cy, r);
+        let stale = at.is_none_or(|(g0, g1, g2, g3)| {
+            ((cx - g0).powi(2) + (cy - g1).powi(2)).sqrt() + (r - g2).abs() + (wr - g3).abs()
+                > margin - 0.25
+        });
+        if stale {
+            gather(frame, cx, cy, r - band - margin, r + band + margin, neigh, sc);
+            sc.pad();
+            at = Some((cx, cy, r, wr));
         }
-        // squared-distance bounds outside which a pixel is surely out of the
-        // band (the exact test decides the rest)
-        let (blo, bhi) = (r - band, r + band);
-        let skip_lo = if blo > 0.0 {
-            blo * blo * (1.0 - 1e-9)
-        } else {
-            -1.0
+        let (g0, g1, _, _) = at?;
+        let m = Model {
+            ox: (cx - g0) as f32,
+            oy: (cy - g1) as f32,
+            r: r as f32,
+            band: band as f32,
+            inv_wr: (1.0 / wr) as f32,
+            bg: bg as f32,
+            amp: amp as f32,
         };
-        let skip_hi = bhi * bhi * (1.0 + 1e-9);
-        let mut jtj = [[0.0f64; 6]; 6];
-        let mut jtr = [0.0f64; 6];
-        let mut count = 0usize;
-        let need_scale = iter < 3;
-        if need_scale {
-            res.clear();
-            rows.clear();
-            kind.clear();
-        }
-        let kh_fused = 2.0 * scale;
-        for &(x, y, v) in px.iter() {
-            let (dx, dy) = (x - cx, y - cy);
-            let d2 = dx * dx + dy * dy;
-            if d2 < skip_lo || d2 > skip_hi {
-                continue;
-            }
-            let rho = d2.sqrt();
-            if (rho - r).abs() > band || rho < 1e-9 {
-                continue;
-            }
-            count += 1;
-            let u = (r - rho) / wr;
-            // the reference's e: 0 for u <= -1/2, 1 for u >= 1/2, u + 1/2 between
-            let e = (u + 0.5).clamp(0.0, 1.0);
-            let ramp = u > -0.5 && u < 0.5;
-            let rv = v - (bg + amp * e);
-            if need_scale {
-                let (row, k) = if ramp {
-                    let g = amp / wr;
-                    ([g * dx / rho, g * dy / rho, g, 1.0, e, -amp * u / wr], 2u8)
-                } else {
-                    ([0.0; 6], (e == 1.0) as u8)
-                };
-                res.push(rv);
-                rows.push(row);
-                kind.push(k);
-            } else if ramp {
-                let g = amp / wr;
-                let row = [g * dx / rho, g * dy / rho, g, 1.0, e, -amp * u / wr];
-                accumulate(&mut jtj, &mut jtr, 2, &row, rv, kh_fused);
-            } else {
-                flat(&mut jtj, &mut jtr, e, rv, kh_fused);
-            }
-        }
-        if count < 12 {
-            return None;
-        }
-        if need_scale {
-            // median of |res| on the bit patterns: for non-negative floats
-            // their order is the numeric (total_cmp) order, and integer
-            // comparisons are cheaper
-            keys.clear();
-            keys.extend(res.iter().map(|v| v.abs().to_bits()));
-            if keys.is_empty() {
+        if iter < 3 {
+            // Huber scale (robust residual sigma), settled after the first
+            // iterations: the value of rank count/2 of |residual|
+            let count = residuals(sc, &m, avx2);
+            if count < 12 {
                 return None;
             }
-            let mid = keys.len() / 2;
-            let m = f64::from_bits(*keys.select_nth_unstable(mid).1);
-            scale = (1.4826 * m).max(1e-6 * frame.max_level());
-            let kh = 2.0 * scale;
-            for ((row, &rv), &k) in rows.iter().zip(res.iter()).zip(kind.iter()) {
-                accumulate(&mut jtj, &mut jtr, k, row, rv, kh);
+            let mid = count / 2;
+            let med = f32::from_bits(*sc.keys.select_nth_unstable(mid).1) as f64;
+            scale = (1.4826 * med).max(1e-6 * frame.max_level());
+        }
+        let s = normal(sc, &m, (2.0 * scale) as f32, avx2);
+        if s[27] < 12.0 {
+            return None;
+        }
+        let mut jtj = [[0.0f64; 6]; 6];
+        let mut k = 0;
+        for a in 0..6 {
+            for b in a..6 {
+                jtj[a][b] = s[k];
+                jtj[b][a] = s[k];
+                k += 1;
             }
         }
-        #[allow(clippy::needless_range_loop)] // mirror the upper triangle
+        let mut jtr = [0.0f64; 6];
+        jtr.copy_from_slice(&s[21..27]);
+        #[allow(clippy::needless_range_loop)]
         for a in 0..6 {
-            for b in 0..a {
-                jtj[a][b] = jtj[b][a];
-            }
             jtj[a][a] *= 1.0 + 1e-6;
             jtj[a][a] += 1e-12;
         }
         let delta = solve6(jtj, jtr)?;
+        // limit the step so one iteration cannot jump off the disc
         let step = (delta[0] * delta[0] + delta[1] * delta[1])
             .sqrt()
             .max(delta[2].abs());
@@ -413,6 +579,7 @@ fn refine_disc(
     }
     let moved = ((cx - d.x_px).powi(2) + (cy - d.y_px).powi(2)).sqrt();
     let in_range = r >= opts.radius_min_px - 1.0 && r <= opts.radius_max_px + 1.0;
+    // a disc must stand out from the residual noise of its own fit
     if amp * sign < 3.0 * scale || moved > 0.5 * d.r_px || !in_range {
         return None;
     }
@@ -423,41 +590,6 @@ fn refine_disc(
         score: d.score,
         polarity: d.polarity,
     })
-}
-
-/// Adds one pixel's Huber-weighted terms to the normal equations. Flat pixels
-/// (kind 0: row `[0,0,0,1,0,0]`, kind 1: `[0,0,0,1,1,0]`) add only their
-/// non-zero terms, which are the very values the full product gives.
-#[inline(always)]
-fn accumulate(jtj: &mut [[f64; 6]; 6], jtr: &mut [f64; 6], k: u8, j: &[f64; 6], rv: f64, kh: f64) {
-    let wt = if rv.abs() <= kh { 1.0 } else { kh / rv.abs() };
-    match k {
-        0 | 1 => flat(jtj, jtr, k as f64, rv, kh),
-        _ => {
-            for a in 0..6 {
-                let wa = wt * j[a];
-                jtr[a] += wa * rv;
-                for b in a..6 {
-                    jtj[a][b] += wa * j[b];
-                }
-            }
-        }
-    }
-}
-
-/// The terms of a flat pixel (row `[0, 0, 0, 1, e, 0]`, e = 0 or 1) without
-/// a branch on e: where e = 0 the added terms are zeros, as in the full
-/// product.
-#[inline(always)]
-fn flat(jtj: &mut [[f64; 6]; 6], jtr: &mut [f64; 6], e: f64, rv: f64, kh: f64) {
-    let wt = if rv.abs() <= kh { 1.0 } else { kh / rv.abs() };
-    let wrv = wt * rv;
-    let we = wt * e;
-    jtr[3] += wrv;
-    jtr[4] += wrv * e;
-    jtj[3][3] += wt;
-    jtj[3][4] += we;
-    jtj[4][4] += we;
 }
 
 #[cfg(test)]
@@ -493,10 +625,11 @@ mod tests {
         }
     }
 
-    /// The fast refinement gives the reference's detections bit for bit, on
-    /// clean, blurred, touching low-contrast, 16-bit and radius-range frames.
+    /// The fast refinement finds the reference's discs, at the reference's
+    /// centres and radii to within 1e-4 px, on clean, blurred, touching
+    /// low-contrast, 16-bit and radius-range frames.
     #[test]
-    fn fast_refinement_equals_reference_exactly() {
+    fn fast_refinement_matches_reference() {
         let mut rng = ChaCha8Rng::seed_from_u64(11);
         let mut checked = 0;
         let cases: Vec<(Scene, FrameOptions, HoughOptions)> = vec![
@@ -530,6 +663,7 @@ mod tests {
                 scene(&mut rng, 256, 12.0, 30, 0.5, 0.0),
                 FrameOptions {
                     noise_sigma: 4.0,
+                    bits: 16,
                     ..Default::default()
                 },
                 HoughOptions::range(10.0, 14.0),
@@ -541,7 +675,18 @@ mod tests {
             assert!(coarse.len() >= s.discs.len() / 2, "case {k}");
             let fast = refine_all(&f, &coarse, ho);
             let slow = refine_all_reference(&f, &coarse, ho);
-            assert_eq!(fast, slow, "case {k}");
+            assert_eq!(fast.len(), slow.len(), "case {k}");
+            let mut worst = (0.0f64, 0.0f64);
+            for d in &slow {
+                let n = fast
+                    .iter()
+                    .min_by(|a, b| dist2(a, d).total_cmp(&dist2(b, d)))
+                    .unwrap();
+                worst.0 = worst.0.max(dist2(n, d).sqrt());
+                worst.1 = worst.1.max((n.r_px - d.r_px).abs());
+            }
+            eprintln!("case {k}: {} discs, worst centre {:.2e} px, radius {:.2e} px", slow.len(), worst.0, worst.1);
+            assert!(worst.0 < 1e-4 && worst.1 < 1e-4, "case {k}: {worst:?}");
             checked += fast.len();
         }
         assert!(checked > 150, "{checked}");
