@@ -355,20 +355,21 @@ fn edge_map_u8_body(px: &[u8], w: usize, h: usize, thr_raw: f64) -> EdgeMap {
             let m = (x as i32) * (x as i32) + (y as i32) * (y as i32);
             hs[k] = (m > thr2) as u8;
         }
-        for (c0, chunk) in hot.chunks(32).enumerate() {
-            if chunk.iter().fold(0u8, |a, &b| a | b) == 0 {
-                continue;
-            }
-            for (k, &b) in chunk.iter().enumerate() {
-                if b != 0 {
-                    let c = c0 * 32 + k;
-                    edges.push(Edge {
-                        x: c as u32,
-                        y: r as u32,
-                        gx: gx[c] as i32,
-                        gy: gy[c] as i32,
-                    });
-                }
+        // the hot columns as bits, visited by their trailing zeros
+        for (c0, chunk) in hot.chunks(64).enumerate() {
+            let mut mask = chunk
+                .iter()
+                .enumerate()
+                .fold(0u64, |m, (k, &b)| m | ((b as u64) << k));
+            while mask != 0 {
+                let c = c0 * 64 + mask.trailing_zeros() as usize;
+                mask &= mask - 1;
+                edges.push(Edge {
+                    x: c as u32,
+                    y: r as u32,
+                    gx: gx[c] as i32,
+                    gy: gy[c] as i32,
+                });
             }
         }
     }
@@ -1205,4 +1206,30 @@ pub fn fast_accumulator(
         .map(|p| (p.x, p.y, p.votes))
         .collect();
     Ok((peaks, acc))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    /// The 8-bit edge map (16-bit lanes, AVX2 where present, bit-mask scan)
+    /// gives exactly the edges of the generic 32-bit path, on frame widths
+    /// that are and are not multiples of the vector and mask widths.
+    #[test]
+    fn eight_bit_edge_map_equals_generic() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        for (w, h) in [(3usize, 3usize), (5, 4), (64, 9), (65, 7), (130, 33), (257, 20)] {
+            let px: Vec<u8> = (0..w * h).map(|_| rng.random_range(0..=255u8)).collect();
+            for thr in [0.0, 40.0, 300.0, 1500.0] {
+                let a = edge_map_u8(&px, w, h, thr);
+                let b = edge_map_u8_body(&px, w, h, thr);
+                let c = edge_map_typed(&px, w, h, thr);
+                assert_eq!(a.edges, c.edges, "{w}x{h} thr {thr}");
+                assert_eq!(b.edges, c.edges, "{w}x{h} thr {thr}");
+                assert_eq!(a.row_start, c.row_start, "{w}x{h} thr {thr}");
+                assert!(thr > 100.0 || w < 5 || !c.edges.is_empty());
+            }
+        }
+    }
 }
