@@ -91,7 +91,11 @@ fn main() -> anyhow::Result<()> {
         }
     }
     let t1 = median(times);
-    let c1 = if cpu.is_empty() { f64::NAN } else { median(cpu) };
+    let c1 = if cpu.is_empty() {
+        f64::NAN
+    } else {
+        median(cpu)
+    };
     println!(
         "{mode}, {n_discs} discs: one thread {:.2} ms/frame = {:.1} MPx/s wall, {:.2} ms = {:.1} MPx/s of thread CPU time (medians of {reps}; {found} found in the last)",
         t1 * 1e3,

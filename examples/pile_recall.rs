@@ -35,9 +35,9 @@ fn read(path: &PathBuf, cols: &[&str]) -> anyhow::Result<Vec<Vec<f64>>> {
             let f: Vec<&str> = l.split(',').collect();
             idx.iter()
                 .map(|&i| {
-                    f.get(i).and_then(|v| v.parse().ok()).ok_or_else(|| {
-                        anyhow::anyhow!("{}:{}: bad number", path.display(), k + 2)
-                    })
+                    f.get(i)
+                        .and_then(|v| v.parse().ok())
+                        .ok_or_else(|| anyhow::anyhow!("{}:{}: bad number", path.display(), k + 2))
                 })
                 .collect()
         })
@@ -46,7 +46,10 @@ fn read(path: &PathBuf, cols: &[&str]) -> anyhow::Result<Vec<Vec<f64>>> {
 
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    anyhow::ensure!(args.len() >= 2, "usage: pile_recall FRAMES OUT [MIN_VISIBLE]");
+    anyhow::ensure!(
+        args.len() >= 2,
+        "usage: pile_recall FRAMES OUT [MIN_VISIBLE]"
+    );
     let min_vis: f64 = args.get(2).map_or(Ok(0.5), |s| s.parse())?;
     let truth = read(
         &PathBuf::from(&args[0]).join("truth.csv"),
@@ -56,7 +59,9 @@ fn main() -> anyhow::Result<()> {
         &PathBuf::from(&args[1]).join("detections.csv"),
         &["frame", "x_px", "y_px", "r_px"],
     )?;
-    let mut frames: BTreeMap<i64, (Vec<(Circle, f64)>, Vec<Circle>)> = BTreeMap::new();
+    // per frame: true beads with their visible fractions, and detections
+    type Frame = (Vec<(Circle, f64)>, Vec<Circle>);
+    let mut frames: BTreeMap<i64, Frame> = BTreeMap::new();
     let c = |r: &[f64]| Circle {
         x_px: r[1],
         y_px: r[2],

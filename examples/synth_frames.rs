@@ -46,29 +46,31 @@ fn main() -> anyhow::Result<()> {
         noise_sigma: 4.0,
         ..Default::default()
     };
-    (0..n).into_par_iter().try_for_each(|k| -> anyhow::Result<()> {
-        let t = k as f64;
-        let discs = beads
-            .iter()
-            .map(|&(x, y, fx, fy, ph)| {
-                let a = std::f64::consts::TAU;
-                Disc::new(
-                    x + amp * (a * fx * t + ph).sin(),
-                    y + amp * (a * fy * t).cos(),
-                    r,
-                )
-            })
-            .collect();
-        let scene = Scene {
-            width: w,
-            height: h,
-            discs,
-            outline: None,
-        };
-        let f = render_frame(&scene, &fo, k as u64)?;
-        write_png(&dir.join(format!("{k:06}.png")), &f)?;
-        Ok(())
-    })?;
+    (0..n)
+        .into_par_iter()
+        .try_for_each(|k| -> anyhow::Result<()> {
+            let t = k as f64;
+            let discs = beads
+                .iter()
+                .map(|&(x, y, fx, fy, ph)| {
+                    let a = std::f64::consts::TAU;
+                    Disc::new(
+                        x + amp * (a * fx * t + ph).sin(),
+                        y + amp * (a * fy * t).cos(),
+                        r,
+                    )
+                })
+                .collect();
+            let scene = Scene {
+                width: w,
+                height: h,
+                discs,
+                outline: None,
+            };
+            let f = render_frame(&scene, &fo, k as u64)?;
+            write_png(&dir.join(format!("{k:06}.png")), &f)?;
+            Ok(())
+        })?;
     Camera {
         fps: 1000.0,
         scale_m_per_px: 1e-4,
@@ -82,6 +84,10 @@ fn main() -> anyhow::Result<()> {
         exposure_s: None,
     }
     .write(&dir.join("camera.toml"))?;
-    println!("{n} frames of {w}x{h} px, {} beads, in {}", beads.len(), dir.display());
+    println!(
+        "{n} frames of {w}x{h} px, {} beads, in {}",
+        beads.len(),
+        dir.display()
+    );
     Ok(())
 }

@@ -767,8 +767,8 @@ pub fn detect_circles(frame: &GrayFrame, opts: &HoughOptions) -> Result<Vec<Dete
 }
 
 /// The slow twin of [`detect_circles`]: the same coarse stage, then the
-/// straightforward reference refinement that the fast one reproduces bit
-/// for bit. For tests and for the benchmark's before/after figures.
+/// straightforward reference refinement that the fast one reproduces to
+/// 1e-4 px. For tests and for the benchmark's before/after figures.
 pub fn detect_circles_reference(frame: &GrayFrame, opts: &HoughOptions) -> Result<Vec<Detection>> {
     detect_with(frame, opts, refine_all_reference)
 }
@@ -851,8 +851,9 @@ fn dedup(v: Vec<Detection>, min_dist: f64) -> Vec<Detection> {
     out
 }
 
-/// The slow, obviously right refinement that [`super::refine::refine_all`]
-/// must reproduce exactly (tests compare them bit for bit).
+/// The slow, obviously right refinement (f64, one pixel at a time) that
+/// [`super::refine::refine_all`] must reproduce: the tests require the same
+/// discs at centres and radii within 1e-4 px.
 ///
 /// Refines every coarse circle in two passes. Pass 1: each candidate is
 /// fitted with all other candidates masking their pixels; if that fails, it
@@ -1219,7 +1220,14 @@ mod tests {
     #[test]
     fn eight_bit_edge_map_equals_generic() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
-        for (w, h) in [(3usize, 3usize), (5, 4), (64, 9), (65, 7), (130, 33), (257, 20)] {
+        for (w, h) in [
+            (3usize, 3usize),
+            (5, 4),
+            (64, 9),
+            (65, 7),
+            (130, 33),
+            (257, 20),
+        ] {
             let px: Vec<u8> = (0..w * h).map(|_| rng.random_range(0..=255u8)).collect();
             for thr in [0.0, 40.0, 300.0, 1500.0] {
                 let a = edge_map_u8(&px, w, h, thr);

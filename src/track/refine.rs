@@ -50,7 +50,7 @@ struct Scratch {
 
 impl Scratch {
     fn pad(&mut self) {
-        while self.xs.len() % LANES != 0 {
+        while !self.xs.len().is_multiple_of(LANES) {
             self.xs.push(FAR);
             self.ys.push(FAR);
             self.vs.push(0.0);
@@ -370,7 +370,7 @@ fn pixel(m: &Model, x: f32, y: f32, v: f32) -> (f32, f32, f32, f32, f32, f32, f3
     let inb = ((rho - m.r).abs() <= m.band && rho > 1e-6) as u32 as f32;
     let u = (m.r - rho) * m.inv_wr;
     // the reference's e: 0 for u <= -1/2, 1 for u >= 1/2, u + 1/2 between
-    let e = (u + 0.5).max(0.0).min(1.0);
+    let e = (u + 0.5).clamp(0.0, 1.0);
     let ramp = (u > -0.5 && u < 0.5) as u32 as f32;
     let rv = v - (m.bg + m.amp * e);
     let inv_rho = 1.0 / rho.max(1e-6);
@@ -421,6 +421,7 @@ fn normal_body(xs: &[f32], ys: &[f32], vs: &[f32], m: &Model, kh: f32) -> [f64; 
             let g = ga * ramp;
             let j = [g * nx, g * ny, g, 1.0, e, -g * u];
             let mut k = 0;
+            #[allow(clippy::needless_range_loop)] // the upper triangle
             for a in 0..6 {
                 let wa = wt * j[a];
                 for b in a..6 {
@@ -512,7 +513,15 @@ fn refine_disc(
                 > margin - 0.25
         });
         if stale {
-            gather(frame, cx, cy, r - band - margin, r + band + margin, neigh, sc);
+            gather(
+                frame,
+                cx,
+                cy,
+                r - band - margin,
+                r + band + margin,
+                neigh,
+                sc,
+            );
             sc.pad();
             at = Some((cx, cy, r, wr));
         }
@@ -543,6 +552,7 @@ fn refine_disc(
         }
         let mut jtj = [[0.0f64; 6]; 6];
         let mut k = 0;
+        #[allow(clippy::needless_range_loop)] // fill both triangles
         for a in 0..6 {
             for b in a..6 {
                 jtj[a][b] = s[k];
@@ -685,7 +695,12 @@ mod tests {
                 worst.0 = worst.0.max(dist2(n, d).sqrt());
                 worst.1 = worst.1.max((n.r_px - d.r_px).abs());
             }
-            eprintln!("case {k}: {} discs, worst centre {:.2e} px, radius {:.2e} px", slow.len(), worst.0, worst.1);
+            eprintln!(
+                "case {k}: {} discs, worst centre {:.2e} px, radius {:.2e} px",
+                slow.len(),
+                worst.0,
+                worst.1
+            );
             assert!(worst.0 < 1e-4 && worst.1 < 1e-4, "case {k}: {worst:?}");
             checked += fast.len();
         }
