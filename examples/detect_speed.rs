@@ -5,10 +5,6 @@
 //!
 //! cargo run --release --example detect_speed -- [N_DISCS] [REPS] [coarse|full|reference]
 //!
-//! On a shared, loaded machine wall time includes the time the thread waited
-//! for a core; the one-thread figures are therefore also given per second of
-//! the thread's own CPU time (from /proc/thread-self/schedstat, Linux).
-//!
 //! `coarse`: the Hough stage only (no refinement); `reference`: the slow
 //! reference refinement; `full` (default): `detect_circles`.
 
@@ -45,12 +41,6 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
-/// CPU time of the calling thread (s), where Linux reports it.
-fn thread_cpu_s() -> Option<f64> {
-    let t = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
-    Some(t.split_whitespace().next()?.parse::<f64>().ok()? * 1e-9)
-}
-
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let n_discs: usize = args.first().map_or(Ok(150), |s| s.parse())?;
@@ -79,29 +69,17 @@ fn main() -> anyhow::Result<()> {
     let mpx = 1024.0 * 1024.0 / 1e6;
     let mut found = 0;
     let mut times = Vec::new();
-    let mut cpu = Vec::new();
     for k in 0..reps {
         let f = &frames[k % frames.len()];
-        let c = thread_cpu_s();
         let t = Instant::now();
         found = detect(f)?.len();
         times.push(t.elapsed().as_secs_f64());
-        if let (Some(a), Some(b)) = (c, thread_cpu_s()) {
-            cpu.push(b - a);
-        }
     }
     let t1 = median(times);
-    let c1 = if cpu.is_empty() {
-        f64::NAN
-    } else {
-        median(cpu)
-    };
     println!(
-        "{mode}, {n_discs} discs: one thread {:.2} ms/frame = {:.1} MPx/s wall, {:.2} ms = {:.1} MPx/s of thread CPU time (medians of {reps}; {found} found in the last)",
+        "{mode}, {n_discs} discs: one thread {:.2} ms/frame = {:.1} MPx/s (median of {reps}; {found} found in the last)",
         t1 * 1e3,
-        mpx / t1,
-        c1 * 1e3,
-        mpx / c1
+        mpx / t1
     );
     let batch: Vec<&GrayFrame> = (0..4).flat_map(|_| frames.iter()).collect();
     let mut tb = Vec::new();

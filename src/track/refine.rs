@@ -12,9 +12,8 @@
 //!   either way, so the results are too);
 //! * with every pixel's terms computed branch-free (flat and ramp pixels
 //!   alike, out-of-band pixels get weight 0);
-//! * gathering a narrower annulus (1 px of margin instead of 2), which is
-//!   gathered again when the centre, radius or edge width have moved by more
-//!   than 0.75 px in all (the reference does not look at the width);
+//! * gathering each row's span of the annulus at once (its ends found
+//!   exactly), testing the masks only on rows they reach;
 //! * finding each candidate's neighbours in a grid of buckets instead of
 //!   scanning every other candidate, and reusing buffers across discs.
 //!
@@ -502,15 +501,15 @@ fn refine_disc(
     }
     let mut wr = 1.0f64;
     let mut scale = f64::INFINITY;
-    // the band is gathered with this margin, and again once the model has
-    // moved by more than the margin less a quarter pixel
-    let margin = 1.0;
-    let mut at: Option<(f64, f64, f64, f64)> = None;
+    // the reference's gathering: the band with this margin, again once the
+    // centre and radius have moved by more than the margin less a quarter
+    // pixel (a band widened by a blurred edge stays cut at the annulus)
+    let margin = 2.0;
+    let mut at: Option<(f64, f64, f64)> = None;
     for iter in 0..15 {
         let band = 1.5 + wr;
-        let stale = at.is_none_or(|(g0, g1, g2, g3)| {
-            ((cx - g0).powi(2) + (cy - g1).powi(2)).sqrt() + (r - g2).abs() + (wr - g3).abs()
-                > margin - 0.25
+        let stale = at.is_none_or(|(g0, g1, g2)| {
+            ((cx - g0).powi(2) + (cy - g1).powi(2)).sqrt() + (r - g2).abs() > margin - 0.25
         });
         if stale {
             gather(
@@ -523,9 +522,9 @@ fn refine_disc(
                 sc,
             );
             sc.pad();
-            at = Some((cx, cy, r, wr));
+            at = Some((cx, cy, r));
         }
-        let (g0, g1, _, _) = at?;
+        let (g0, g1, _) = at?;
         let m = Model {
             ox: (cx - g0) as f32,
             oy: (cy - g1) as f32,
