@@ -20,7 +20,7 @@
 //! The f32 sums differ from the reference's f64 ones in the last digits, so
 //! the result is not bit-identical: the tests require it to agree with the
 //! reference to 1e-4 px (measured: about 1e-6 px; the fit's own noise is
-//! some 0.005 px on clean frames).
+//! about 0.008 px on clean frames).
 
 use super::hough::CellMap;
 use super::hough::{dist2, has_avx2, median_of, solve6, Detection, HoughOptions};
