@@ -78,6 +78,18 @@ pub struct ChannelConfig {
     pub tone_hz: Option<f64>,
     /// The tone's amplitude, channel units.
     pub tone_amplitude: f64,
+    /// Calibration gain: the channel reads `gain` times the true value
+    /// (1: calibrated; the `force-gain` effect of `diagnose`).
+    #[serde(skip_serializing_if = "is_one")]
+    pub gain: f64,
+}
+
+fn is_one(x: &f64) -> bool {
+    *x == 1.0
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
 }
 
 impl Default for ChannelConfig {
@@ -90,6 +102,7 @@ impl Default for ChannelConfig {
             highpass_hz: None,
             tone_hz: None,
             tone_amplitude: 0.0,
+            gain: 1.0,
         }
     }
 }
@@ -147,6 +160,11 @@ pub struct DriveConfig {
     /// the first whole drive period after it, so the transient is left out.
     #[serde(default = "default_transient")]
     pub transient_s: f64,
+    /// A viscous force c v on the moving enclosure (air drag), N s/m: the
+    /// shaker supplies it, so it adds c v to the measured force (the
+    /// `air-damping` effect of `diagnose`). 0 by default.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub air_damping_n_s_m: f64,
 }
 
 fn default_transient() -> f64 {
@@ -372,6 +390,7 @@ fn sack2013() -> Experiment {
             amplitude_m: 0.03,
             enclosure_mass_kg: 0.0,
             transient_s: default_transient(),
+            air_damping_n_s_m: 0.0,
         }),
         particles: ParticleConfig {
             n: 473,
@@ -646,6 +665,20 @@ impl Experiment {
                         "drive.enclosure_mass_kg",
                         format!("must be >= 0, got {}", d.enclosure_mass_kg),
                     ));
+                }
+                if !(d.air_damping_n_s_m.is_finite() && d.air_damping_n_s_m >= 0.0) {
+                    return Err(Error::param(
+                        "drive.air_damping_n_s_m",
+                        format!("must be >= 0, got {}", d.air_damping_n_s_m),
+                    ));
+                }
+                for (key, c) in [
+                    ("sensors.force.gain", &self.sensors.force),
+                    ("sensors.accel.gain", &self.sensors.accel),
+                ] {
+                    if !(c.gain.is_finite() && c.gain > 0.0) {
+                        return Err(Error::param(key, format!("must be > 0, got {}", c.gain)));
+                    }
                 }
             }
             None => {

@@ -1,7 +1,9 @@
 //! `gdamp diagnose --force F.csv --accel A.csv` (or `--batch DIR`): the shaker
-//! diagnosis's flags and driver. Placeholder, being built.
+//! diagnosis's flags and driver. The algorithm is
+//! [`gdamp::diagnose::shaker::diagnose_shaker`].
 
 use clap::Args;
+use gdamp::diagnose::shaker::{self, ShakerDiagnoseOptions, ShakerDiagnosis};
 use std::path::PathBuf;
 
 /// Flags of the shaker diagnosis.
@@ -20,6 +22,12 @@ pub struct ShakerArgs {
     /// A recording of the empty enclosure or a locked granulate.
     #[arg(long, value_name = "DIR")]
     pub empty: Option<PathBuf>,
+    /// Drive harmonics compared: 1 is fitted, 2..N check the force's shape.
+    #[arg(long, value_name = "N", default_value_t = 6)]
+    pub harmonics: usize,
+    /// BIC difference below which two explanations are reported as ambiguous.
+    #[arg(long, value_name = "DBIC", default_value_t = 10.0)]
+    pub ambiguity_bic: f64,
 }
 
 impl ShakerArgs {
@@ -30,6 +38,88 @@ impl ShakerArgs {
 }
 
 /// Runs the shaker diagnosis.
-pub fn run(_args: &super::diagnose::Cmd) -> anyhow::Result<()> {
-    anyhow::bail!("shaker diagnosis is being built")
+pub fn run(args: &super::diagnose::Cmd) -> anyhow::Result<()> {
+    let s = &args.shaker;
+    let recordings = match (&s.force, &s.accel, &s.batch) {
+        (Some(f), Some(a), None) => vec![shaker::read_pair(f, a)?],
+        (None, None, Some(dir)) => shaker::read_batch(dir)?,
+        (Some(_), None, _) => anyhow::bail!("--force needs --accel A.csv"),
+        (None, Some(_), _) => anyhow::bail!("--accel needs --force F.csv"),
+        (Some(_), Some(_), Some(_)) => {
+            anyhow::bail!("give either --force/--accel or --batch, not both")
+        }
+        (None, None, None) => anyhow::bail!("give --force F.csv --accel A.csv or --batch DIR"),
+    };
+    let empty = match &s.empty {
+        Some(dir) => Some(shaker::read_batch(dir)?),
+        None => None,
+    };
+    let exp = args.exp.load(None)?;
+    let opts = ShakerDiagnoseOptions {
+        ensemble: args.ensemble,
+        seed: args.seed,
+        harmonics: s.harmonics,
+        ambiguity_delta_bic: s.ambiguity_bic,
+        progress: !args.json,
+        ..ShakerDiagnoseOptions::default()
+    };
+    let d = shaker::diagnose_shaker(&recordings, empty.as_deref(), &exp, &opts)?;
+    if let Some(dir) = &args.report {
+        let path = shaker::write_report(&d, dir)?;
+        eprintln!("report: {}", path.display());
+    }
+    if args.json {
+        return super::print_json(&d);
+    }
+    print_summary(&d);
+    Ok(())
+}
+
+fn print_summary(d: &ShakerDiagnosis) {
+    println!("cause: {}", d.cause);
+    if !d.ambiguous_with.is_empty() {
+        println!("  ambiguous with: {}", d.ambiguous_with.join(", "));
+        if let Some(w) = &d.would_resolve {
+            println!("  would resolve: {w}");
+        }
+    }
+    println!(
+        "baseline: chi2 {:.2} / {} data, p = {:.2e}, shape p = {:.2e}",
+        d.baseline.chi2, d.baseline.n_data, d.baseline.p_value, d.baseline.shape_p_value
+    );
+    for c in &d.candidates {
+        let params: Vec<String> = c
+            .params
+            .iter()
+            .map(|(k, v)| format!("{k} = {v:.4e} +- {:.1e}", c.stderr[k]))
+            .collect();
+        println!(
+            "  {:<24} {:<40} dBIC {:>9.2}  p {:.2e}  shape p {:.2e}",
+            c.name,
+            params.join(", "),
+            c.delta_bic,
+            c.p_value,
+            c.shape_p_value
+        );
+    }
+    for t in &d.tones {
+        println!(
+            "  tone in {} {}: {:.4} Hz, amplitude {:.4e}",
+            t.recording, t.channel, t.freq_hz, t.amplitude
+        );
+    }
+    println!(
+        "held-out error: {:.4e} N -> {:.4e} N (x{:.2})",
+        d.gain.heldout_error_before, d.gain.heldout_error_after, d.gain.ratio
+    );
+    for r in d.recordings.iter().filter(|r| !r.empty) {
+        let truth = r
+            .power_truth_w
+            .map(|t| format!(", truth {t:.5} W"))
+            .unwrap_or_default();
+        println!(
+            "  {}: power {:.5} W -> {:.5} W{truth}",
+            r.name, r.power_uncorrected_w, r.power_corrected_w
+        );
+    }
 }

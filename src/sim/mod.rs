@@ -318,10 +318,12 @@ fn shaker_record(
     rec.t_s.reserve(w.samples);
     for (k, j) in engine.wall_impulse_bins.iter().enumerate() {
         let t = w.t_start_s + k as f64 * dt;
-        let a = engine.motion.at(t).a_m_s2;
+        let state = engine.motion.at(t);
+        let a = state.a_m_s2;
         rec.t_s.push(t);
         rec.accel_m_s2.push(a);
-        rec.force_n.push(d.enclosure_mass_kg * a + j / dt);
+        rec.force_n
+            .push(d.enclosure_mass_kg * a + d.air_damping_n_s_m * state.v_m_s + j / dt);
     }
     let seed = exp.run.seed;
     apply_channel(
@@ -385,6 +387,11 @@ fn apply_channel(
             phase_rad: 0.0,
         }),
     };
+    if c.gain != 1.0 {
+        for v in values.iter_mut() {
+            *v *= c.gain;
+        }
+    }
     apply_sensor(values, dt_s, &opts, seed)
 }
 

@@ -1,1 +1,782 @@
-//! Shaker-test diagnosis (issue 7): placeholder, being built.
+//! Shaker-test diagnosis (issue 7): what the simulated shaker gets wrong in a
+//! set of force and acceleration records, and which sensor or physics effect
+//! is to blame. Entry point: [`diagnose_shaker`].
+//!
+//! # Method
+//!
+//! 1. Every recording is analysed as `power` does (drive from the
+//!    accelerometer, sin^4 taper over M whole periods). Its complex force and
+//!    acceleration coefficients F_k, A_k at the drive harmonics are taken
+//!    over three spans: the whole window, its first and its second half
+//!    (the last two for the held-out error). Corrections the experiment file
+//!    declares (`drive.enclosure_mass_kg`, `drive.air_damping_n_s_m`,
+//!    `sensors.*.lag_s`, `highpass_hz`, `gain`) are applied first.
+//! 2. The declared experiment is simulated as an ensemble (seeds
+//!    `seed..seed+N`) at each recording's measured drive frequency and
+//!    amplitude, clean sensors, no enclosure mass: the bead force alone.
+//!    Its coefficients are expressed in the frame of the drive's phase
+//!    (b_k conj(u)^k, u the unit phasor of the fundamental of a), giving a
+//!    mean and a 2x2 covariance per harmonic. Recordings with the same drive
+//!    share one ensemble. `--empty` recordings have no bead force.
+//! 3. The model of a measured fundamental under the catalogue's effects:
+//!
+//!    ```text
+//!    A_true = A e^{j w lag} (1 - j f_c / f)             (sensor-lag, accelerometer-highpass)
+//!    F      = g [ (M_decl + dM) A_true + c A_true / (j w) + B u ]
+//!                                                    (force-gain, enclosure-mass, air-damping)
+//!    ```
+//!
+//!    With Z = F / V (V = A / (j w)) and Z_true ~ j w M: a lag gives
+//!    Re Z = -w^2 M lag (negative damping growing with w^2), the high-pass
+//!    +M w_c (constant damping), air +c, a mass j w dM, a gain (g - 1) Z.
+//!    Each effect is fitted alone (Gauss-Newton on the residuals whitened by
+//!    the ensemble covariance plus the sensor noise) to the fundamentals of
+//!    all recordings jointly; BIC = chi^2 + p ln n ranks them against the
+//!    baseline (no effect).
+//! 4. Harmonics 2..K are not used to fit: they depend on the granular model
+//!    (restitution, friction) that is itself under test. They check the
+//!    shape: after the chosen effect (a gain scales them, a lag or a
+//!    high-pass rotates them), they must agree with the ensemble.
+//!
+//! # Decision (`cause`)
+//!
+//! Each term's statistic t = d' C^-1 d has the tail of 2 F(2, nu) (nu = N - 2
+//! for an ensemble of N, 20 for noise-bin variances); Fisher's method
+//! combines the terms into one p-value. `none`: the baseline is consistent
+//! (p >= `p_threshold`) in fundamentals and shape and no effect lowers the
+//! BIC by `ambiguity_delta_bic`; stray tones, if any, then give
+//! `stray-tones`. Otherwise the effect of lowest BIC among those consistent
+//! in fundamentals and shape is the cause; every other consistent effect
+//! within `ambiguity_delta_bic` of it is listed in `ambiguous_with`, with the
+//! recording that would separate them in `would_resolve`. No consistent
+//! effect: `unexplained`.
+//!
+//! # Corrected power
+//!
+//! `power` with the declared and the fitted corrections (lag, high-pass and
+//! mass as its options; the force divided by the gain), less the air's share
+//! c |V_1|^2 / 2, which is real dissipation but not the damper's.
+//!
+//! # Not (yet) in the catalogue's fit
+//!
+//! `particle-friction` is not fitted (it would need ensembles over the
+//! tangential restitution); a frictional granulate shows as `unexplained`
+//! when the harmonics or the fundamental disagree with the frictionless
+//! ensemble.
+
+mod ensemble;
+pub mod harmonics;
+mod input;
+pub mod model;
+mod report;
+pub mod stats;
+pub mod tones;
+
+pub use input::{read_batch, read_pair};
+pub use model::Effects;
+pub use report::write_report;
+pub use tones::Tone;
+
+use crate::config::Experiment;
+use crate::error::{Error, Result};
+use crate::power::{estimate_power, PowerOptions, Signal};
+use ensemble::{simulate_ensembles, DriveKey};
+use harmonics::{channel_coeffs, Span};
+use model::{fit, rms_error_n, score, HarmObs, Obs, Param, Terms};
+use rustfft::num_complex::Complex64 as C;
+use stats::Cov2;
+use std::collections::BTreeMap;
+use std::f64::consts::PI;
+
+/// The catalogue, in the order candidates are reported.
+pub const CATALOGUE: &[&str] = &[
+    "sensor-lag",
+    "accelerometer-highpass",
+    "enclosure-mass",
+    "air-damping",
+    "stray-tones",
+    "force-gain",
+    "particle-friction",
+];
+
+/// The fitted candidates and the parameter each varies.
+const FITTED: &[(&str, Param)] = &[
+    ("sensor-lag", Param::Lag),
+    ("accelerometer-highpass", Param::Highpass),
+    ("enclosure-mass", Param::Mass),
+    ("air-damping", Param::Air),
+    ("force-gain", Param::Gain),
+];
+
+/// One shaker recording.
+#[derive(Debug, Clone)]
+pub struct Recording {
+    /// A name for messages and the report (the batch subfolder).
+    pub name: String,
+    /// Force channel, N.
+    pub force: Signal,
+    /// Acceleration channel, m/s^2.
+    pub accel: Signal,
+    /// Nominal drive frequency (meta.toml `freq_hz`), Hz.
+    pub drive_hint_hz: Option<f64>,
+    /// Nominal amplitude (meta.toml `amplitude_m`), m.
+    pub amplitude_hint_m: Option<f64>,
+    /// Collision-loss power, when known (simulated records), W.
+    pub truth_power_w: Option<f64>,
+}
+
+/// Options of [`diagnose_shaker`].
+#[derive(Debug, Clone)]
+pub struct ShakerDiagnoseOptions {
+    /// Simulations per distinct drive (at least 4).
+    pub ensemble: usize,
+    /// Seed of the ensemble's first member.
+    pub seed: u64,
+    /// Harmonics compared (1 is fitted, 2..=harmonics check the shape).
+    pub harmonics: usize,
+    /// BIC difference below which two explanations count as ambiguous, and
+    /// the improvement over the baseline an effect needs to be named.
+    pub ambiguity_delta_bic: f64,
+    /// p-value below which data are inconsistent with a model.
+    pub p_threshold: f64,
+    /// Periodogram peak over its local median that makes a stray tone.
+    pub tone_threshold: f64,
+    /// Progress bar on stderr.
+    pub progress: bool,
+}
+
+impl Default for ShakerDiagnoseOptions {
+    fn default() -> Self {
+        ShakerDiagnoseOptions {
+            ensemble: 12,
+            seed: 1000,
+            harmonics: 6,
+            ambiguity_delta_bic: 10.0,
+            p_threshold: 1e-3,
+            tone_threshold: 50.0,
+            progress: false,
+        }
+    }
+}
+
+/// The baseline model (the declared experiment, no effect) against the data.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Baseline {
+    /// chi^2 of the fundamentals.
+    pub chi2: f64,
+    /// Real data in it (2 per recording).
+    pub n_data: usize,
+    /// Consistency p-value of the fundamentals.
+    pub p_value: f64,
+    /// Consistency p-value of harmonics 2..K.
+    pub shape_p_value: f64,
+    /// RMS error of the predicted force fundamental on the held-out halves, N.
+    pub heldout_error: f64,
+}
+
+/// One harmonic of one recording: measured against simulated.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Discrepancy {
+    pub recording: String,
+    pub k: usize,
+    pub freq_hz: f64,
+    /// |F_k| measured (declared corrections applied), one-sided, N.
+    pub measured_amplitude_n: f64,
+    /// |F_k| the baseline predicts, N.
+    pub simulated_amplitude_n: f64,
+    /// Phase of the measured force relative to the drive's acceleration, degrees.
+    pub measured_phase_deg: f64,
+    /// Phase of the predicted force, degrees.
+    pub simulated_phase_deg: f64,
+    /// Whitened residual size sqrt(d' C^-1 d) (about 1.4 for pure noise).
+    pub z: f64,
+}
+
+/// One fitted explanation.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Candidate {
+    /// Catalogue name.
+    pub name: String,
+    /// Fitted sizes (keys carry units).
+    pub params: BTreeMap<String, f64>,
+    /// Their standard errors.
+    pub stderr: BTreeMap<String, f64>,
+    /// RMS error of the force fundamental on the held-out halves after a fit
+    /// on the first halves, N.
+    pub heldout_error: f64,
+    /// BIC minus the baseline's (negative: better).
+    pub delta_bic: f64,
+    /// chi^2 of the fundamentals.
+    pub chi2: f64,
+    /// Consistency p-value of the fundamentals.
+    pub p_value: f64,
+    /// Consistency p-value of harmonics 2..K after the effect.
+    pub shape_p_value: f64,
+    /// The fit ended on the physical bound (no improvement possible).
+    pub at_bound: bool,
+}
+
+/// Held-out error before and after the cause's correction.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Gain {
+    pub heldout_error_before: f64,
+    pub heldout_error_after: f64,
+    /// before / after.
+    pub ratio: f64,
+}
+
+/// The model extended with the cause.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct ExtendedModel {
+    /// The effect added (a catalogue name or `none`).
+    pub cause: String,
+    /// All effect sizes of the extended model.
+    pub effects: Effects,
+    pub chi2: f64,
+    pub p_value: f64,
+    pub shape_p_value: f64,
+}
+
+/// One recording's numbers.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct RecordingResult {
+    pub name: String,
+    /// An `--empty` reference recording.
+    pub empty: bool,
+    pub drive_hz: f64,
+    pub amplitude_m: f64,
+    pub gamma: f64,
+    pub cycles_used: usize,
+    /// `power` with the declared corrections only, W.
+    pub power_uncorrected_w: f64,
+    /// With the cause's correction too, W.
+    pub power_corrected_w: f64,
+    /// Noise standard deviation of the estimate, W.
+    pub power_std_w: Option<f64>,
+    /// Collision-loss truth when known, W.
+    pub power_truth_w: Option<f64>,
+    /// The ensemble's mean collision-loss power (the model's prediction), W.
+    pub model_power_w: Option<f64>,
+    /// Its spread over the members, W.
+    pub model_power_std_w: Option<f64>,
+}
+
+/// What [`diagnose_shaker`] found.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct ShakerDiagnosis {
+    pub baseline: Baseline,
+    pub discrepancies: Vec<Discrepancy>,
+    pub candidates: Vec<Candidate>,
+    /// A catalogue name, `none` or `unexplained`.
+    pub cause: String,
+    /// Other catalogue entries that explain the data as well.
+    pub ambiguous_with: Vec<String>,
+    /// The recording that would tell them apart.
+    pub would_resolve: Option<String>,
+    pub extended_model: ExtendedModel,
+    pub gain: Gain,
+    pub tones: Vec<Tone>,
+    pub recordings: Vec<RecordingResult>,
+    /// Simulations per drive.
+    pub ensemble: usize,
+    /// Catalogue entries not tested, and other caveats.
+    pub notes: Vec<String>,
+}
+
+/// A recording after the harmonic analysis.
+struct Prepared {
+    name: String,
+    empty: bool,
+    drive_hz: f64,
+    amplitude_m: f64,
+    gamma: f64,
+    cycles: usize,
+    dt_s: f64,
+    samples: usize,
+    spans: Vec<Span>,
+    /// Per span: force and accel coefficients (declared corrections applied).
+    f: Vec<harmonics::ChannelCoeffs>,
+    a: Vec<harmonics::ChannelCoeffs>,
+    base_opts: PowerOptions,
+    uncorrected: crate::power::PowerReport,
+    truth: Option<f64>,
+    force_gain_decl: f64,
+    accel_gain_decl: f64,
+    air_decl: f64,
+}
+
+/// Diagnoses shaker recordings of experiment `exp` (which must have a
+/// `[drive]`); `empty` are reference recordings of the empty enclosure.
+///
+/// Errors: no recordings, an experiment without a drive, a recording whose
+/// drive differs from the experiment's (or meta.toml's) by more than 10 %
+/// in frequency or 25 % in amplitude ([`Error::File`] naming the force file),
+/// and everything [`estimate_power`] rejects.
+pub fn diagnose_shaker(
+    recordings: &[Recording],
+    empty: Option<&[Recording]>,
+    exp: &Experiment,
+    opts: &ShakerDiagnoseOptions,
+) -> Result<ShakerDiagnosis> {
+    if recordings.is_empty() {
+        return Err(Error::invalid("no recordings to diagnose"));
+    }
+    if opts.ensemble < 4 {
+        return Err(Error::param(
+            "ensemble",
+            format!("expected at least 4 simulations, got {}", opts.ensemble),
+        ));
+    }
+    if opts.harmonics < 1 {
+        return Err(Error::param("harmonics", "expected at least 1"));
+    }
+    exp.validate()?;
+    let drive = exp.drive.as_ref().ok_or_else(|| {
+        Error::param(
+            "drive",
+            format!(
+                "experiment `{}` has no [drive] section: the shaker diagnosis needs a driven experiment",
+                exp.name
+            ),
+        )
+    })?;
+    let k_max = opts.harmonics;
+    let mut prepared = Vec::new();
+    for r in recordings {
+        prepared.push(prepare(r, false, exp, k_max)?);
+    }
+    for r in empty.unwrap_or(&[]) {
+        prepared.push(prepare(r, true, exp, k_max)?);
+    }
+    let _ = drive;
+
+    // Ensembles, one per distinct drive of the full recordings.
+    let mut keys: Vec<DriveKey> = Vec::new();
+    let mut key_of: Vec<Option<usize>> = Vec::new();
+    for p in &prepared {
+        if p.empty {
+            key_of.push(None);
+            continue;
+        }
+        let key = DriveKey {
+            drive_hz: p.drive_hz,
+            amplitude_m: p.amplitude_m,
+            samples: p.samples,
+            dt_s: p.dt_s,
+            spans: p.spans.clone(),
+        };
+        match keys.iter().position(|k| k.matches(&key)) {
+            Some(i) => key_of.push(Some(i)),
+            None => {
+                keys.push(key);
+                key_of.push(Some(keys.len() - 1));
+            }
+        }
+    }
+    let ens = simulate_ensembles(exp, &keys, opts.ensemble, opts.seed, k_max, opts.progress)?;
+
+    // Observations per span.
+    let m_decl = exp.drive.as_ref().map(|d| d.enclosure_mass_kg).unwrap_or(0.0);
+    let obs: Vec<Vec<Obs>> = (0..3)
+        .map(|s| {
+            prepared
+                .iter()
+                .enumerate()
+                .filter(|(_, p)| s < p.spans.len())
+                .map(|(i, p)| {
+                    let e = key_of[i].map(|g| (&ens[g], &ens[g].spans[s]));
+                    Obs {
+                        rec: i,
+                        w: 2.0 * PI * p.drive_hz,
+                        m_decl,
+                        n_ens: e.map(|(en, _)| en.members).unwrap_or(0),
+                        h: (0..k_max)
+                            .map(|k| {
+                                let (b_mean, b_cov, b_noise) = match e {
+                                    Some((_, st)) => (st.mean[k], st.cov[k], st.noise[k]),
+                                    None => (C::new(0.0, 0.0), Cov2::default(), 0.0),
+                                };
+                                HarmObs {
+                                    k: k + 1,
+                                    f: p.f[s].at[k],
+                                    a: p.a[s].at[k],
+                                    b_mean,
+                                    b_cov,
+                                    // The beads' own fluctuation is in both
+                                    // noise estimates: keep the sensor's.
+                                    noise_f: (p.f[s].noise_var[k] - b_noise).max(0.0),
+                                    noise_a: p.a[s].noise_var[k],
+                                }
+                            })
+                            .collect(),
+                    }
+                })
+                .collect()
+        })
+        .collect();
+    let fund = |s: usize| -> Terms { obs[s].iter().map(|o| (o, 0)).collect() };
+    let shape: Terms = obs[0]
+        .iter()
+        .flat_map(|o| (1..o.h.len()).map(move |i| (o, i)))
+        .collect();
+    let have_halves = !obs[1].is_empty() && obs[1].len() == obs[0].len();
+    let (train, test) = if have_halves {
+        (fund(1), fund(2))
+    } else {
+        (fund(0), fund(0))
+    };
+    let whole = fund(0);
+    let neutral = Effects::default();
+    let (chi2_0, n_data, p0) = score(&whole, &neutral);
+    let shape_p = |e: &Effects| {
+        if shape.is_empty() {
+            1.0
+        } else {
+            score(&shape, e).2
+        }
+    };
+    let ln_n = (n_data as f64).ln();
+    let baseline = Baseline {
+        chi2: chi2_0,
+        n_data,
+        p_value: p0,
+        shape_p_value: shape_p(&neutral),
+        heldout_error: rms_error_n(&test, &neutral),
+    };
+
+    let mut candidates = Vec::new();
+    let mut fits = Vec::new();
+    for &(name, param) in FITTED {
+        let r = fit(&whole, &[param], &neutral);
+        let held = fit(&train, &[param], &neutral);
+        let key = param.key().to_string();
+        let value = match param {
+            Param::Lag => r.effects.lag_s,
+            Param::Highpass => r.effects.highpass_hz,
+            Param::Mass => r.effects.mass_kg,
+            Param::Air => r.effects.air_damping_n_s_m,
+            Param::Gain => r.effects.gain,
+        };
+        candidates.push(Candidate {
+            name: name.to_string(),
+            params: BTreeMap::from([(key.clone(), value)]),
+            stderr: BTreeMap::from([(key, r.stderr[0])]),
+            heldout_error: rms_error_n(&test, &held.effects),
+            delta_bic: r.chi2 + ln_n - chi2_0,
+            chi2: r.chi2,
+            p_value: r.p_value,
+            shape_p_value: shape_p(&r.effects),
+            at_bound: r.at_bound,
+        });
+        fits.push(r);
+    }
+
+    // Stray tones.
+    let mut tones = Vec::new();
+    for (i, r) in recordings.iter().chain(empty.unwrap_or(&[])).enumerate() {
+        let p = &prepared[i];
+        let model: &[f64] = key_of[i].map(|g| ens[g].periodogram.as_slice()).unwrap_or(&[]);
+        tones.extend(tones::find_tones(
+            &r.force.values,
+            p.dt_s,
+            p.drive_hz,
+            model,
+            opts.tone_threshold,
+            "force",
+            &p.name,
+        ));
+        tones.extend(tones::find_tones(
+            &r.accel.values,
+            p.dt_s,
+            p.drive_hz,
+            &[],
+            opts.tone_threshold,
+            "accel",
+            &p.name,
+        ));
+    }
+
+    // Decision.
+    let thr = opts.p_threshold;
+    let ok = |c: &Candidate| c.p_value >= thr && c.shape_p_value >= thr && !c.at_bound;
+    let best = candidates
+        .iter()
+        .enumerate()
+        .filter(|(_, c)| ok(c))
+        .min_by(|a, b| a.1.delta_bic.total_cmp(&b.1.delta_bic))
+        .map(|(i, _)| i);
+    let baseline_ok = baseline.p_value >= thr && baseline.shape_p_value >= thr;
+    let improves = best
+        .map(|i| candidates[i].delta_bic <= -opts.ambiguity_delta_bic)
+        .unwrap_or(false);
+    let mut ambiguous_with = Vec::new();
+    let (cause, effects) = if baseline_ok && !improves {
+        let c = if tones.is_empty() { "none" } else { "stray-tones" };
+        (c.to_string(), neutral)
+    } else if let (Some(b), true) = (best, !baseline_ok || improves) {
+        for (i, c) in candidates.iter().enumerate() {
+            if i != b && ok(c) && c.delta_bic - candidates[b].delta_bic < opts.ambiguity_delta_bic {
+                ambiguous_with.push(c.name.clone());
+            }
+        }
+        (candidates[b].name.clone(), fits[b].effects)
+    } else {
+        ("unexplained".to_string(), neutral)
+    };
+    let would_resolve = resolve_hint(&cause, &ambiguous_with, empty.is_some_and(|e| !e.is_empty()));
+    let held_after = match candidates.iter().position(|c| c.name == cause) {
+        Some(i) => candidates[i].heldout_error,
+        None => baseline.heldout_error,
+    };
+    let (chi2_x, _, p_x) = score(&whole, &effects);
+    let extended_model = ExtendedModel {
+        cause: cause.clone(),
+        effects,
+        chi2: chi2_x,
+        p_value: p_x,
+        shape_p_value: shape_p(&effects),
+    };
+    let gain = Gain {
+        heldout_error_before: baseline.heldout_error,
+        heldout_error_after: held_after,
+        ratio: baseline.heldout_error / held_after.max(1e-300),
+    };
+
+    // Discrepancies (baseline) per recording and harmonic.
+    let mut discrepancies = Vec::new();
+    for o in &obs[0] {
+        let p = &prepared[o.rec];
+        let u = o.h[0].a / o.h[0].a.norm();
+        for (i, h) in o.h.iter().enumerate() {
+            let (pred, _) = model::predict(o, i, &neutral);
+            let r = model::whitened(o, i, &neutral);
+            let rel = |c: C| (c * u.conj().powu(h.k as u32)).arg().to_degrees();
+            discrepancies.push(Discrepancy {
+                recording: p.name.clone(),
+                k: h.k,
+                freq_hz: h.k as f64 * p.drive_hz,
+                measured_amplitude_n: 2.0 * h.f.norm(),
+                simulated_amplitude_n: 2.0 * pred.norm(),
+                measured_phase_deg: rel(h.f),
+                simulated_phase_deg: rel(pred),
+                z: (r[0] * r[0] + r[1] * r[1]).sqrt(),
+            });
+        }
+    }
+
+    // Powers.
+    let mut recs = Vec::new();
+    for (i, (p, r)) in prepared
+        .iter()
+        .zip(recordings.iter().chain(empty.unwrap_or(&[])))
+        .enumerate()
+    {
+        let corrected = corrected_power(p, r, &effects)?;
+        let (model_power_w, model_power_std_w) = match key_of[i] {
+            Some(g) => {
+                let v = &ens[g].member_power_w;
+                let n = v.len() as f64;
+                let m = v.iter().sum::<f64>() / n;
+                let s = (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+                (Some(m), Some(s))
+            }
+            None => (None, None),
+        };
+        recs.push(RecordingResult {
+            name: p.name.clone(),
+            empty: p.empty,
+            drive_hz: p.drive_hz,
+            amplitude_m: p.amplitude_m,
+            gamma: p.gamma,
+            cycles_used: p.cycles,
+            power_uncorrected_w: p.uncorrected.power_w,
+            power_corrected_w: corrected,
+            power_std_w: p.uncorrected.power_std_w,
+            power_truth_w: p.truth,
+            model_power_w,
+            model_power_std_w,
+        });
+    }
+    let notes = vec![
+        "particle-friction is not fitted: a frictional granulate shows as `unexplained`".to_string(),
+        format!(
+            "harmonic 1 is fitted; harmonics 2..={k_max} only check the shape (they depend on the granular model)"
+        ),
+    ];
+    Ok(ShakerDiagnosis {
+        baseline,
+        discrepancies,
+        candidates,
+        cause,
+        ambiguous_with,
+        would_resolve,
+        extended_model,
+        gain,
+        tones,
+        recordings: recs,
+        ensemble: opts.ensemble,
+        notes,
+    })
+}
+
+/// Which extra recording separates the ambiguous explanations.
+fn resolve_hint(cause: &str, others: &[String], have_empty: bool) -> Option<String> {
+    if others.is_empty() {
+        return None;
+    }
+    let mut set: Vec<&str> = others.iter().map(String::as_str).collect();
+    set.push(cause);
+    let has = |n: &str| set.contains(&n);
+    let mut hints = Vec::new();
+    if !have_empty
+        && ((has("enclosure-mass") && has("force-gain"))
+            || (has("air-damping") && has("accelerometer-highpass")))
+    {
+        hints.push(
+            "a recording of the empty enclosure at the same drive (--empty DIR): a mass adds the same M a with and without beads, a gain scales the whole force; air damping stays c v, a high-pass's M w_c shrinks with the mass",
+        );
+    }
+    if has("sensor-lag") && set.len() > 1 {
+        hints.push(
+            "a recording at another drive frequency (--batch DIR): a lag's apparent damping grows as w^2, a high-pass's and air's do not",
+        );
+    }
+    if hints.is_empty() {
+        hints.push("recordings at other drive frequencies and amplitudes (--batch DIR)");
+    }
+    Some(hints.join("; "))
+}
+
+fn prepare(r: &Recording, empty: bool, exp: &Experiment, k_max: usize) -> Result<Prepared> {
+    let d = exp
+        .drive
+        .as_ref()
+        .ok_or_else(|| Error::param("drive", "the experiment has no [drive] section"))?;
+    let fname = r.force.name("force");
+    let hint = r.drive_hint_hz.unwrap_or(d.freq_hz);
+    let s = &exp.sensors;
+    let base_opts = PowerOptions {
+        drive_hint_hz: Some(hint),
+        particle_mass_kg: (!empty).then(|| exp.particles.mass_kg * exp.particles.n as f64),
+        enclosure_mass_kg: d.enclosure_mass_kg,
+        lag_s: s.accel.lag_s - s.force.lag_s,
+        accel_highpass_hz: s.accel.highpass_hz,
+        ..PowerOptions::default()
+    };
+    let force_gain_decl = s.force.gain;
+    let accel_gain_decl = s.accel.gain;
+    let air_decl = d.air_damping_n_s_m;
+    let scaled = |sig: &Signal, g: f64| {
+        let mut c = sig.clone();
+        if g != 1.0 {
+            c.values.iter_mut().for_each(|v| *v /= g);
+        }
+        c
+    };
+    let (fs, as_) = (scaled(&r.force, force_gain_decl), scaled(&r.accel, accel_gain_decl));
+    let mut uncorrected = estimate_power(&fs, &as_, &base_opts)?;
+    uncorrected.power_w -= air_decl * uncorrected.velocity_amplitude_m_s.powi(2) / 2.0;
+    let drive_hz = uncorrected.drive_hz;
+    if (drive_hz - hint).abs() > 0.1 * hint {
+        return Err(Error::file(
+            &fname,
+            format!(
+                "the drive is at {drive_hz:.4} Hz but the experiment (or meta.toml) says {hint} Hz: expected the experiment file of this recording"
+            ),
+        ));
+    }
+    let dt = r.accel.dt_s;
+    let n = r.accel.values.len();
+    let m = uncorrected.cycles_used;
+    let mut spans = vec![Span { start: 0, periods: m }];
+    if m >= 4 {
+        let h = m / 2;
+        spans.push(Span { start: 0, periods: h });
+        spans.push(Span {
+            start: ((h as f64 / drive_hz) / dt).round() as usize,
+            periods: h,
+        });
+    }
+    let w = 2.0 * PI * drive_hz;
+    let declared = Effects {
+        lag_s: base_opts.lag_s,
+        highpass_hz: base_opts.accel_highpass_hz.unwrap_or(0.0),
+        ..Effects::default()
+    };
+    let mut fc = Vec::new();
+    let mut ac = Vec::new();
+    for &span in &spans {
+        let mut f = channel_coeffs(&fs.values, dt, drive_hz, span, k_max);
+        let mut a = channel_coeffs(&as_.values, dt, drive_hz, span, k_max);
+        for k in 0..k_max {
+            a.at[k] = model::true_accel(a.at[k], k + 1, w, &declared);
+            if air_decl != 0.0 {
+                f.at[k] -= a.at[k] * air_decl / C::new(0.0, (k + 1) as f64 * w);
+            }
+        }
+        fc.push(f);
+        ac.push(a);
+    }
+    let amplitude_m = 2.0 * ac[0].at[0].norm() / (w * w);
+    if let Some(x) = r.amplitude_hint_m.or(Some(d.amplitude_m)) {
+        if (amplitude_m - x).abs() > 0.25 * x {
+            return Err(Error::file(
+                &fname,
+                format!(
+                    "the drive amplitude is {:.4} mm but the experiment (or meta.toml) says {:.4} mm: expected the experiment file of this recording",
+                    1e3 * amplitude_m,
+                    1e3 * x
+                ),
+            ));
+        }
+    }
+    Ok(Prepared {
+        name: r.name.clone(),
+        empty,
+        drive_hz,
+        amplitude_m,
+        gamma: amplitude_m * w * w / exp_gravity(exp),
+        cycles: m,
+        dt_s: dt,
+        samples: n,
+        spans,
+        f: fc,
+        a: ac,
+        base_opts,
+        uncorrected,
+        truth: r.truth_power_w,
+        force_gain_decl,
+        accel_gain_decl,
+        air_decl,
+    })
+}
+
+fn exp_gravity(exp: &Experiment) -> f64 {
+    let g = exp.gravity_m_s2;
+    let n = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
+    if n > 0.0 {
+        n
+    } else {
+        crate::power::STANDARD_GRAVITY_M_S2
+    }
+}
+
+/// `power` with the declared and fitted corrections, less the air's share.
+fn corrected_power(p: &Prepared, r: &Recording, e: &Effects) -> Result<f64> {
+    let mut o = p.base_opts.clone();
+    o.enclosure_mass_kg = (o.enclosure_mass_kg + e.mass_kg).max(0.0);
+    o.lag_s += e.lag_s;
+    if e.highpass_hz > 0.0 {
+        o.accel_highpass_hz = Some(o.accel_highpass_hz.unwrap_or(0.0) + e.highpass_hz);
+    }
+    let mut f = r.force.clone();
+    let g = p.force_gain_decl * e.gain;
+    f.values.iter_mut().for_each(|v| *v /= g);
+    let mut a = r.accel.clone();
+    if p.accel_gain_decl != 1.0 {
+        a.values.iter_mut().for_each(|v| *v /= p.accel_gain_decl);
+    }
+    let rep = estimate_power(&f, &a, &o)?;
+    let c = p.air_decl + e.air_damping_n_s_m;
+    Ok(rep.power_w - c * rep.velocity_amplitude_m_s.powi(2) / 2.0)
+}
