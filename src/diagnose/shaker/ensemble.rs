@@ -159,7 +159,10 @@ fn summarise(ms: &[Member], key: &DriveKey, k_max: usize) -> Ensemble {
             let mut cov = Vec::with_capacity(k_max);
             let mut noise = Vec::with_capacity(k_max);
             for k in 0..k_max {
-                let pts: Vec<(f64, f64)> = ms.iter().map(|m| (m.norm[s][k].re, m.norm[s][k].im)).collect();
+                let pts: Vec<(f64, f64)> = ms
+                    .iter()
+                    .map(|m| (m.norm[s][k].re, m.norm[s][k].im))
+                    .collect();
                 let mx = pts.iter().map(|p| p.0).sum::<f64>() / n;
                 let my = pts.iter().map(|p| p.1).sum::<f64>() / n;
                 mean.push(C::new(mx, my));

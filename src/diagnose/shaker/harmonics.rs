@@ -135,12 +135,21 @@ mod tests {
         let x: Vec<f64> = (0..5000)
             .map(|n| {
                 let t = n as f64 * dt;
-                0.3 + 2.0 * (2.0 * PI * fd * t + 0.4).cos() + 0.5 * (2.0 * PI * 3.0 * fd * t - 1.1).cos()
+                0.3 + 2.0 * (2.0 * PI * fd * t + 0.4).cos()
+                    + 0.5 * (2.0 * PI * 3.0 * fd * t - 1.1).cos()
             })
             .collect();
-        let span = Span { start: 0, periods: 30 };
+        let span = Span {
+            start: 0,
+            periods: 30,
+        };
         let c = channel_coeffs(&x, dt, fd, span, 4);
-        let want = [C::from_polar(1.0, 0.4), C::new(0.0, 0.0), C::from_polar(0.25, -1.1), C::new(0.0, 0.0)];
+        let want = [
+            C::from_polar(1.0, 0.4),
+            C::new(0.0, 0.0),
+            C::from_polar(0.25, -1.1),
+            C::new(0.0, 0.0),
+        ];
         for (got, want) in c.at.iter().zip(want) {
             assert!((got - want).norm() < 1e-4, "{got} vs {want}");
         }

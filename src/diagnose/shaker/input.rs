@@ -57,8 +57,12 @@ fn load(name: String, force: &Path, accel: &Path, dir: &Path) -> Result<Recordin
     let truth_path = dir.join("truth.json");
     let truth_power_w = if truth_path.is_file() {
         let text = std::fs::read_to_string(&truth_path).map_err(|e| Error::io(&truth_path, e))?;
-        let t: Truth = serde_json::from_str(&text)
-            .map_err(|e| Error::file(&truth_path, format!("expected the simulator's truth.json: {e}")))?;
+        let t: Truth = serde_json::from_str(&text).map_err(|e| {
+            Error::file(
+                &truth_path,
+                format!("expected the simulator's truth.json: {e}"),
+            )
+        })?;
         Some(t.power_w)
     } else {
         None

@@ -376,7 +376,11 @@ pub fn diagnose_shaker(
     let ens = simulate_ensembles(exp, &keys, opts.ensemble, opts.seed, k_max, opts.progress)?;
 
     // Observations per span.
-    let m_decl = exp.drive.as_ref().map(|d| d.enclosure_mass_kg).unwrap_or(0.0);
+    let m_decl = exp
+        .drive
+        .as_ref()
+        .map(|d| d.enclosure_mass_kg)
+        .unwrap_or(0.0);
     let obs: Vec<Vec<Obs>> = (0..3)
         .map(|s| {
             prepared
@@ -475,7 +479,9 @@ pub fn diagnose_shaker(
     let mut tones = Vec::new();
     for (i, r) in recordings.iter().chain(empty.unwrap_or(&[])).enumerate() {
         let p = &prepared[i];
-        let model: &[f64] = key_of[i].map(|g| ens[g].periodogram.as_slice()).unwrap_or(&[]);
+        let model: &[f64] = key_of[i]
+            .map(|g| ens[g].periodogram.as_slice())
+            .unwrap_or(&[]);
         tones.extend(tones::find_tones(
             &r.force.values,
             p.dt_s,
@@ -511,7 +517,11 @@ pub fn diagnose_shaker(
         .unwrap_or(false);
     let mut ambiguous_with = Vec::new();
     let (cause, effects) = if baseline_ok && !improves {
-        let c = if tones.is_empty() { "none" } else { "stray-tones" };
+        let c = if tones.is_empty() {
+            "none"
+        } else {
+            "stray-tones"
+        };
         (c.to_string(), neutral)
     } else if let (Some(b), true) = (best, !baseline_ok || improves) {
         for (i, c) in candidates.iter().enumerate() {
@@ -523,7 +533,11 @@ pub fn diagnose_shaker(
     } else {
         ("unexplained".to_string(), neutral)
     };
-    let would_resolve = resolve_hint(&cause, &ambiguous_with, empty.is_some_and(|e| !e.is_empty()));
+    let would_resolve = resolve_hint(
+        &cause,
+        &ambiguous_with,
+        empty.is_some_and(|e| !e.is_empty()),
+    );
     let held_after = match candidates.iter().position(|c| c.name == cause) {
         Some(i) => candidates[i].heldout_error,
         None => baseline.heldout_error,
@@ -628,12 +642,14 @@ fn resolve_hint(cause: &str, others: &[String], have_empty: bool) -> Option<Stri
     set.push(cause);
     let has = |n: &str| set.contains(&n);
     let mut hints = Vec::new();
-    if !have_empty
-        && ((has("enclosure-mass") && has("force-gain"))
-            || (has("air-damping") && has("accelerometer-highpass")))
-    {
+    if !have_empty && has("enclosure-mass") && has("force-gain") {
         hints.push(
-            "a recording of the empty enclosure at the same drive (--empty DIR): a mass adds the same M a with and without beads, a gain scales the whole force; air damping stays c v, a high-pass's M w_c shrinks with the mass",
+            "a recording of the empty enclosure at the same drive (--empty DIR): a mass adds the same M a with and without beads, a gain scales the whole force",
+        );
+    }
+    if has("air-damping") && has("accelerometer-highpass") {
+        hints.push(
+            "a reference with another mass between the sensors (--empty DIR: the empty enclosure, or a locked granulate at Gamma < 1): air damping stays c, a high-pass's M w_c changes with M; it separates them only where the beads' in-phase mass is a sizeable part of M",
         );
     }
     if has("sensor-lag") && set.len() > 1 {
@@ -661,6 +677,10 @@ fn prepare(r: &Recording, empty: bool, exp: &Experiment, k_max: usize) -> Result
         enclosure_mass_kg: d.enclosure_mass_kg,
         lag_s: s.accel.lag_s - s.force.lag_s,
         accel_highpass_hz: s.accel.highpass_hz,
+        // Every period weighted alike: the mean over the same whole periods
+        // a collision-loss truth or an energy balance uses (the taper's
+        // weighted mean differs from it by ~1 % on a dozen granular periods).
+        window: crate::power::Window::Periods,
         ..PowerOptions::default()
     };
     let force_gain_decl = s.force.gain;
@@ -673,7 +693,10 @@ fn prepare(r: &Recording, empty: bool, exp: &Experiment, k_max: usize) -> Result
         }
         c
     };
-    let (fs, as_) = (scaled(&r.force, force_gain_decl), scaled(&r.accel, accel_gain_decl));
+    let (fs, as_) = (
+        scaled(&r.force, force_gain_decl),
+        scaled(&r.accel, accel_gain_decl),
+    );
     let mut uncorrected = estimate_power(&fs, &as_, &base_opts)?;
     uncorrected.power_w -= air_decl * uncorrected.velocity_amplitude_m_s.powi(2) / 2.0;
     let drive_hz = uncorrected.drive_hz;
@@ -688,10 +711,16 @@ fn prepare(r: &Recording, empty: bool, exp: &Experiment, k_max: usize) -> Result
     let dt = r.accel.dt_s;
     let n = r.accel.values.len();
     let m = uncorrected.cycles_used;
-    let mut spans = vec![Span { start: 0, periods: m }];
+    let mut spans = vec![Span {
+        start: 0,
+        periods: m,
+    }];
     if m >= 4 {
         let h = m / 2;
-        spans.push(Span { start: 0, periods: h });
+        spans.push(Span {
+            start: 0,
+            periods: h,
+        });
         spans.push(Span {
             start: ((h as f64 / drive_hz) / dt).round() as usize,
             periods: h,

@@ -14,7 +14,11 @@ pub fn write_report(d: &ShakerDiagnosis, dir: &Path) -> Result<PathBuf> {
     crate::io::create_dir(dir)?;
     let mut series = Vec::new();
     let names: Vec<&str> = {
-        let mut v: Vec<&str> = d.discrepancies.iter().map(|x| x.recording.as_str()).collect();
+        let mut v: Vec<&str> = d
+            .discrepancies
+            .iter()
+            .map(|x| x.recording.as_str())
+            .collect();
         v.dedup();
         v
     };
@@ -24,7 +28,11 @@ pub fn write_report(d: &ShakerDiagnosis, dir: &Path) -> Result<PathBuf> {
                 .iter()
                 .filter(|x| x.recording == *name)
                 .map(|x| {
-                    let a = if sim { x.simulated_amplitude_n } else { x.measured_amplitude_n };
+                    let a = if sim {
+                        x.simulated_amplitude_n
+                    } else {
+                        x.measured_amplitude_n
+                    };
                     (x.freq_hz, a.max(1e-12).log10())
                 })
                 .collect()
@@ -53,8 +61,16 @@ pub fn write_report(d: &ShakerDiagnosis, dir: &Path) -> Result<PathBuf> {
             .collect()
     };
     let mut ps = vec![
-        ("uncorrected".to_string(), 0, idx(&|r| Some(r.power_uncorrected_w))),
-        ("corrected".to_string(), 1, idx(&|r| Some(r.power_corrected_w))),
+        (
+            "uncorrected".to_string(),
+            0,
+            idx(&|r| Some(r.power_uncorrected_w)),
+        ),
+        (
+            "corrected".to_string(),
+            1,
+            idx(&|r| Some(r.power_corrected_w)),
+        ),
         ("model (ensemble)".to_string(), 3, idx(&|r| r.model_power_w)),
     ];
     let truth = idx(&|r| r.power_truth_w);
@@ -90,11 +106,17 @@ pub fn write_report(d: &ShakerDiagnosis, dir: &Path) -> Result<PathBuf> {
         "\nBaseline: chi2 {:.2} over {} data (p = {:.3e}), harmonic shape p = {:.3e}; ensemble of {} simulations per drive.\n",
         d.baseline.chi2, d.baseline.n_data, d.baseline.p_value, d.baseline.shape_p_value, d.ensemble
     );
-    let _ = writeln!(md, "| candidate | params | stderr | delta BIC | p | shape p | held-out error (N) |");
+    let _ = writeln!(
+        md,
+        "| candidate | params | stderr | delta BIC | p | shape p | held-out error (N) |"
+    );
     let _ = writeln!(md, "|---|---|---|---|---|---|---|");
     for c in &d.candidates {
         let fmt = |m: &std::collections::BTreeMap<String, f64>| {
-            m.iter().map(|(k, v)| format!("{k} = {v:.4e}")).collect::<Vec<_>>().join(", ")
+            m.iter()
+                .map(|(k, v)| format!("{k} = {v:.4e}"))
+                .collect::<Vec<_>>()
+                .join(", ")
         };
         let _ = writeln!(
             md,
@@ -114,17 +136,28 @@ pub fn write_report(d: &ShakerDiagnosis, dir: &Path) -> Result<PathBuf> {
         d.gain.heldout_error_before, d.gain.heldout_error_after, d.gain.ratio
     );
     if !d.tones.is_empty() {
-        let _ = writeln!(md, "| tone: recording | channel | freq (Hz) | amplitude |\n|---|---|---|---|");
+        let _ = writeln!(
+            md,
+            "| tone: recording | channel | freq (Hz) | amplitude |\n|---|---|---|---|"
+        );
         for t in &d.tones {
             let _ = writeln!(
                 md,
                 "| {} | {} | {:.4} +- {:.1e} | {:.4e} +- {:.1e} |",
-                t.recording, t.channel, t.freq_hz, t.freq_stderr_hz, t.amplitude, t.amplitude_stderr
+                t.recording,
+                t.channel,
+                t.freq_hz,
+                t.freq_stderr_hz,
+                t.amplitude,
+                t.amplitude_stderr
             );
         }
         md.push('\n');
     }
-    let _ = writeln!(md, "| recording | drive (Hz) | Gamma | power before (W) | after (W) | truth (W) | model (W) |");
+    let _ = writeln!(
+        md,
+        "| recording | drive (Hz) | Gamma | power before (W) | after (W) | truth (W) | model (W) |"
+    );
     let _ = writeln!(md, "|---|---|---|---|---|---|---|");
     let opt = |v: Option<f64>| v.map(|x| format!("{x:.5}")).unwrap_or_else(|| "-".into());
     for r in d.recordings.iter().filter(|r| !r.empty) {

@@ -82,7 +82,10 @@ pub fn find_tones(
         .map(|b| {
             let lo = (b * BLOCK).saturating_sub(BLOCK / 2);
             let hi = ((b + 1) * BLOCK + BLOCK / 2).min(p.len());
-            let mut v: Vec<f64> = (lo..hi).filter(|&i| !near_harmonic(i)).map(|i| p[i]).collect();
+            let mut v: Vec<f64> = (lo..hi)
+                .filter(|&i| !near_harmonic(i))
+                .map(|i| p[i])
+                .collect();
             super::harmonics::median(&mut v)
         })
         .collect();
@@ -113,7 +116,10 @@ pub fn find_tones(
         let f = crate::power::spectrum::refine_peak(x, n, dt_s, f0);
         let f = if (f - f0).abs() <= bin_hz { f } else { f0 };
         // The whole record as one "period" of a fictitious drive.
-        let span = Span { start: 0, periods: 1 };
+        let span = Span {
+            start: 0,
+            periods: 1,
+        };
         let rec_hz = 1.0 / (n as f64 * dt_s);
         let mut freqs = vec![f];
         for j in 3..=6 {

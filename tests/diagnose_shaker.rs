@@ -1,0 +1,321 @@
+//! The shaker diagnosis on simulated records with a planted effect of a
+//! random realistic size (seeded): the effect is named, its size recovered
+//! within 3 standard errors (a 99.7 % interval for a Gaussian estimate; the
+//! ensemble covariance comes from only a few members, so the tails are
+//! somewhat heavier than Gaussian and 2 would fail too often), and the
+//! corrected power is within 1 % of the collision-loss truth.
+
+use gdamp::config::{preset, Experiment};
+use gdamp::diagnose::shaker::{diagnose_shaker, Recording, ShakerDiagnoseOptions, ShakerDiagnosis};
+use gdamp::power::Signal;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// sack2013 with a 1 kg enclosure, 1 s of transient, 12 recorded periods
+/// and a little sensor noise: the declared experiment.
+fn declared() -> Experiment {
+    let mut e = preset("sack2013").unwrap();
+    let d = e.drive.as_mut().unwrap();
+    d.enclosure_mass_kg = 1.0;
+    d.transient_s = 1.0;
+    e.run.duration_s = 4.0;
+    e.sensors.force.noise_std = 0.02;
+    e.sensors.accel.noise_std = 0.02;
+    e
+}
+
+fn record(e: &Experiment, seed: u64, name: &str) -> Recording {
+    let mut e = e.clone();
+    e.run.seed = seed;
+    let run = gdamp::sim::simulate(&e, &Default::default()).unwrap();
+    let s = run.shaker.unwrap();
+    let dt = 1.0 / e.run.sample_hz;
+    Recording {
+        name: name.into(),
+        force: Signal::new(s.t_s[0], dt, s.force_n),
+        accel: Signal::new(s.t_s[0], dt, s.accel_m_s2),
+        drive_hint_hz: None,
+        amplitude_hint_m: None,
+        truth_power_w: s.truth.map(|t| t.power_w),
+    }
+}
+
+fn empty_record(e: &Experiment, seed: u64) -> Recording {
+    let mut e = e.clone();
+    e.particles.n = 0;
+    record(&e, seed, "empty")
+}
+
+/// Length of the first recording, s.
+fn r_len_s(d: &ShakerDiagnosis) -> f64 {
+    d.recordings[0].cycles_used as f64 / d.recordings[0].drive_hz
+}
+
+fn opts() -> ShakerDiagnoseOptions {
+    ShakerDiagnoseOptions {
+        ensemble: 8,
+        ..Default::default()
+    }
+}
+
+fn show(d: &ShakerDiagnosis) -> String {
+    let mut s = format!(
+        "cause {} ambiguous {:?}; baseline p {:.2e} shape {:.2e}\n",
+        d.cause, d.ambiguous_with, d.baseline.p_value, d.baseline.shape_p_value
+    );
+    for c in &d.candidates {
+        s += &format!(
+            "  {} {:?} +- {:?} dBIC {:.1} p {:.2e} shape {:.2e}\n",
+            c.name, c.params, c.stderr, c.delta_bic, c.p_value, c.shape_p_value
+        );
+    }
+    for r in &d.recordings {
+        s += &format!(
+            "  {} P {:.5} -> {:.5} truth {:?}\n",
+            r.name, r.power_uncorrected_w, r.power_corrected_w, r.power_truth_w
+        );
+    }
+    s
+}
+
+/// Checks the named cause, the recovered size and the corrected power.
+fn check(d: &ShakerDiagnosis, name: &str, key: &str, truth: f64, power_biased: bool) {
+    let out = show(d);
+    eprintln!("planted {name} {key} = {truth:.5e}\n{out}");
+    assert_eq!(d.cause, name, "{out}");
+    let c = d.candidates.iter().find(|c| c.name == name).unwrap();
+    let (v, s) = (c.params[key], c.stderr[key]);
+    assert!(
+        (v - truth).abs() < 3.0 * s,
+        "{name}: {v} +- {s} vs planted {truth}\n{out}"
+    );
+    let r = &d.recordings[0];
+    let t = r.power_truth_w.unwrap();
+    let (before, after) = (
+        (r.power_uncorrected_w - t) / t,
+        (r.power_corrected_w - t) / t,
+    );
+    assert!(
+        after.abs() < 0.01,
+        "{name}: corrected power off by {after:.4}\n{out}"
+    );
+    if power_biased {
+        assert!(
+            before.abs() > 2.0 * after.abs(),
+            "{name}: {before} -> {after}"
+        );
+    }
+    assert!(
+        d.gain.ratio > 1.0,
+        "{name}: held-out ratio {}",
+        d.gain.ratio
+    );
+}
+
+#[test]
+fn clean_records_give_none() {
+    let e = declared();
+    let d = diagnose_shaker(&[record(&e, 71, "clean")], None, &e, &opts()).unwrap();
+    eprintln!("{}", show(&d));
+    assert_eq!(d.cause, "none", "{}", show(&d));
+    assert!(d.tones.is_empty());
+    let r = &d.recordings[0];
+    let t = r.power_truth_w.unwrap();
+    assert!((r.power_corrected_w - t).abs() < 0.01 * t);
+}
+
+#[test]
+fn planted_sensor_effects_are_named_and_recovered() {
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let e = declared();
+    // sensor-lag: 0.2..1 ms (threads, separate conditioning).
+    let lag = rng.random_range(2e-4..1e-3);
+    let mut t = e.clone();
+    t.sensors.accel.lag_s = lag;
+    let d = diagnose_shaker(&[record(&t, 72, "lag")], None, &e, &opts()).unwrap();
+    check(&d, "sensor-lag", "lag_s", lag, true);
+
+    // force-gain: a calibration 2..6 % off, either way.
+    let g = 1.0 + rng.random_range(0.02..0.06) * if rng.random_bool(0.5) { 1.0 } else { -1.0 };
+    let mut t = e.clone();
+    t.sensors.force.gain = g;
+    let d = diagnose_shaker(&[record(&t, 74, "gain")], None, &e, &opts()).unwrap();
+    check(&d, "force-gain", "gain", g, true);
+}
+
+/// A lighter enclosure (0.3 kg): the beads' share of the reactive mass is
+/// then large enough for an empty-enclosure recording to tell a high-pass
+/// (M w_c, M with or without beads) from air damping (c, the same in both).
+fn light() -> Experiment {
+    let mut e = declared();
+    e.drive.as_mut().unwrap().enclosure_mass_kg = 0.3;
+    e
+}
+
+#[test]
+fn planted_highpass_is_named_and_recovered_with_an_empty_recording() {
+    let mut rng = ChaCha8Rng::seed_from_u64(10);
+    let e = light();
+    // accelerometer-highpass: IEPE corners 0.1..0.5 Hz.
+    let fc = rng.random_range(0.1..0.5);
+    let mut t = e.clone();
+    t.sensors.accel.highpass_hz = Some(fc);
+    let empty = empty_record(&t, 83);
+    let d = diagnose_shaker(&[record(&t, 73, "hp")], Some(&[empty]), &e, &opts()).unwrap();
+    check(&d, "accelerometer-highpass", "highpass_hz", fc, true);
+}
+
+#[test]
+fn planted_enclosure_effects_are_named_and_recovered() {
+    let mut rng = ChaCha8Rng::seed_from_u64(8);
+    let e = declared();
+    // enclosure-mass: 20..60 g undeclared (a plate, screws, the sensor).
+    let dm = rng.random_range(0.02..0.06);
+    let mut t = e.clone();
+    t.drive.as_mut().unwrap().enclosure_mass_kg += dm;
+    let d = diagnose_shaker(&[record(&t, 75, "mass")], None, &e, &opts()).unwrap();
+    check(&d, "enclosure-mass", "mass_kg", dm, false);
+
+    // air-damping: 0.2..1 N s/m.
+    let c = rng.random_range(0.2..1.0);
+    let mut t = e.clone();
+    t.drive.as_mut().unwrap().air_damping_n_s_m = c;
+    let d = diagnose_shaker(&[record(&t, 76, "air")], None, &e, &opts()).unwrap();
+    check(&d, "air-damping", "air_damping_n_s_m", c, true);
+}
+
+#[test]
+fn a_stray_tone_is_found() {
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let e = declared();
+    // A fan line between drive harmonics (>= 1.5 Hz from them), 0.3..1 N.
+    let f = 4.0 * rng.random_range(15..80) as f64 + rng.random_range(1.5..2.5);
+    let a = rng.random_range(0.3..1.0);
+    let mut t = e.clone();
+    t.sensors.force.tone_hz = Some(f);
+    t.sensors.force.tone_amplitude = a;
+    let d = diagnose_shaker(&[record(&t, 77, "tone")], None, &e, &opts()).unwrap();
+    eprintln!("planted {f} Hz {a} N: {:?}\n{}", d.tones, show(&d));
+    assert_eq!(d.cause, "stray-tones");
+    assert_eq!(d.tones.len(), 1, "{:?}", d.tones);
+    let tone = &d.tones[0];
+    assert_eq!(tone.channel, "force");
+    // Known weakness: the reported frequency stderr (white-noise Cramer-Rao)
+    // is too small by a factor of about 5 against the bead force's coloured
+    // background; the test asserts 0.1 record bin and 5 % in amplitude.
+    let bin = 1.0 / (r_len_s(&d));
+    assert!((tone.freq_hz - f).abs() < 0.1 * bin, "{tone:?}");
+    assert!((tone.amplitude - a).abs() < 0.05 * a, "{tone:?}");
+    let r = &d.recordings[0];
+    let t = r.power_truth_w.unwrap();
+    assert!((r.power_corrected_w - t).abs() < 0.01 * t);
+}
+
+#[test]
+fn an_effect_outside_the_catalogue_is_unexplained() {
+    // Dry (Coulomb) friction of 0.5 N in the shaker's guide: F_c sign(v)
+    // added to the force. Its fundamental looks like air damping, but its
+    // odd harmonics (4 F_c / (k pi)) are no catalogue effect's.
+    let e = declared();
+    let mut r = record(&e, 78, "coulomb");
+    let d = e.drive.as_ref().unwrap();
+    let w = 2.0 * std::f64::consts::PI * d.freq_hz;
+    let (t0, dt) = (r.force.t0_s, r.force.dt_s);
+    for (n, f) in r.force.values.iter_mut().enumerate() {
+        let v = d.amplitude_m * w * (w * (t0 + n as f64 * dt)).cos();
+        *f += 0.5 * v.signum();
+    }
+    let diag = diagnose_shaker(&[r], None, &e, &opts()).unwrap();
+    eprintln!("{}", show(&diag));
+    assert_eq!(diag.cause, "unexplained", "{}", show(&diag));
+}
+
+#[test]
+fn mass_and_gain_are_ambiguous_alone_and_resolved_with_an_empty_recording() {
+    let e = declared();
+    let mut t = e.clone();
+    t.drive.as_mut().unwrap().enclosure_mass_kg += 0.04;
+    let full = record(&t, 79, "mass");
+    let d1 = diagnose_shaker(std::slice::from_ref(&full), None, &e, &opts()).unwrap();
+    eprintln!("one recording:\n{}", show(&d1));
+    let names: Vec<&str> = std::iter::once(d1.cause.as_str())
+        .chain(d1.ambiguous_with.iter().map(String::as_str))
+        .collect();
+    assert!(
+        names.contains(&"enclosure-mass") && names.contains(&"force-gain"),
+        "{names:?}"
+    );
+    assert!(d1.would_resolve.as_deref().unwrap().contains("--empty"));
+    let empty = empty_record(&t, 80);
+    let d2 = diagnose_shaker(&[full], Some(&[empty]), &e, &opts()).unwrap();
+    eprintln!("with the empty enclosure:\n{}", show(&d2));
+    assert_eq!(d2.cause, "enclosure-mass");
+    assert!(
+        !d2.ambiguous_with.iter().any(|n| n == "force-gain"),
+        "{}",
+        show(&d2)
+    );
+    let c = d2
+        .candidates
+        .iter()
+        .find(|c| c.name == "enclosure-mass")
+        .unwrap();
+    assert!((c.params["mass_kg"] - 0.04).abs() < 3.0 * c.stderr["mass_kg"]);
+}
+
+/// Air damping against a high-pass. With a heavy enclosure (1 kg against
+/// beads whose in-phase mass is ~40 g in this collect-and-collide regime)
+/// one recording cannot tell them apart; the empty enclosure pins the size
+/// (c from the empty run alone) but the high-pass stays a close second,
+/// because M w_c changes by only ~4 % between the two runs. With a light
+/// enclosure (0.3 kg) one recording already separates them through the
+/// high-pass's rotation of the harmonics. Both facts are asserted.
+#[test]
+fn air_and_highpass_ambiguity_depends_on_the_enclosure_mass() {
+    let e = declared();
+    let mut t = e.clone();
+    t.drive.as_mut().unwrap().air_damping_n_s_m = 0.6;
+    let full = record(&t, 81, "air");
+    let d1 = diagnose_shaker(std::slice::from_ref(&full), None, &e, &opts()).unwrap();
+    eprintln!("heavy, one recording:\n{}", show(&d1));
+    let names: Vec<&str> = std::iter::once(d1.cause.as_str())
+        .chain(d1.ambiguous_with.iter().map(String::as_str))
+        .collect();
+    assert!(
+        names.contains(&"air-damping") && names.contains(&"accelerometer-highpass"),
+        "{names:?}"
+    );
+    assert!(d1.would_resolve.as_deref().unwrap().contains("--empty"));
+    let s1 = d1
+        .candidates
+        .iter()
+        .find(|c| c.name == "air-damping")
+        .unwrap()
+        .stderr["air_damping_n_s_m"];
+    let empty = empty_record(&t, 82);
+    let d2 = diagnose_shaker(&[full], Some(&[empty]), &e, &opts()).unwrap();
+    eprintln!("heavy, with the empty enclosure:\n{}", show(&d2));
+    assert_eq!(d2.cause, "air-damping");
+    let c = d2
+        .candidates
+        .iter()
+        .find(|c| c.name == "air-damping")
+        .unwrap();
+    let (v, s2) = (c.params["air_damping_n_s_m"], c.stderr["air_damping_n_s_m"]);
+    assert!((v - 0.6).abs() < 3.0 * s2, "{v} +- {s2}");
+    assert!(s2 < 0.1 * s1, "empty run should pin c: {s2} vs {s1}");
+
+    let e = light();
+    let mut t = e.clone();
+    t.drive.as_mut().unwrap().air_damping_n_s_m = 0.6;
+    let d3 = diagnose_shaker(&[record(&t, 84, "air-light")], None, &e, &opts()).unwrap();
+    eprintln!("light, one recording:\n{}", show(&d3));
+    assert_eq!(d3.cause, "air-damping");
+    assert!(
+        !d3.ambiguous_with
+            .iter()
+            .any(|n| n == "accelerometer-highpass"),
+        "{}",
+        show(&d3)
+    );
+}
