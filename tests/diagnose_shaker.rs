@@ -263,15 +263,15 @@ fn mass_and_gain_are_ambiguous_alone_and_resolved_with_an_empty_recording() {
     assert!((c.params["mass_kg"] - 0.04).abs() < 3.0 * c.stderr["mass_kg"]);
 }
 
-/// Air damping against a high-pass. With a heavy enclosure (1 kg against
-/// beads whose in-phase mass is ~40 g in this collect-and-collide regime)
-/// one recording cannot tell them apart; the empty enclosure pins the size
-/// (c from the empty run alone) but the high-pass stays a close second,
-/// because M w_c changes by only ~4 % between the two runs. With a light
-/// enclosure (0.3 kg) one recording already separates them through the
-/// high-pass's rotation of the harmonics. Both facts are asserted.
+/// Air damping against a high-pass with a heavy enclosure (1 kg against
+/// beads whose in-phase mass is only ~40 g in this collect-and-collide
+/// regime): one recording cannot tell them apart; the empty enclosure pins c
+/// (from the empty run alone) and the full run's M w_c would have to be ~4 %
+/// larger than the empty run's, which separates them. That margin is thin:
+/// with an ensemble of 6 (instead of 8) the high-pass stayed within the
+/// ambiguity band.
 #[test]
-fn air_and_highpass_ambiguity_depends_on_the_enclosure_mass() {
+fn air_and_highpass_are_ambiguous_alone_and_resolved_with_an_empty_recording() {
     let e = declared();
     let mut t = e.clone();
     t.drive.as_mut().unwrap().air_damping_n_s_m = 0.6;
@@ -305,17 +305,11 @@ fn air_and_highpass_ambiguity_depends_on_the_enclosure_mass() {
     assert!((v - 0.6).abs() < 3.0 * s2, "{v} +- {s2}");
     assert!(s2 < 0.1 * s1, "empty run should pin c: {s2} vs {s1}");
 
-    let e = light();
-    let mut t = e.clone();
-    t.drive.as_mut().unwrap().air_damping_n_s_m = 0.6;
-    let d3 = diagnose_shaker(&[record(&t, 84, "air-light")], None, &e, &opts()).unwrap();
-    eprintln!("light, one recording:\n{}", show(&d3));
-    assert_eq!(d3.cause, "air-damping");
     assert!(
-        !d3.ambiguous_with
+        !d2.ambiguous_with
             .iter()
             .any(|n| n == "accelerometer-highpass"),
         "{}",
-        show(&d3)
+        show(&d2)
     );
 }

@@ -19,7 +19,10 @@ pub struct ShakerArgs {
     /// A folder of recordings, as `power --batch` reads it.
     #[arg(long, value_name = "DIR")]
     pub batch: Option<PathBuf>,
-    /// A recording of the empty enclosure or a locked granulate.
+    /// Recordings of the empty enclosure (a folder laid out as --batch, or
+    /// one holding force.csv and accel.csv): no bead force is simulated for
+    /// them. A locked granulate (Gamma < 1) belongs in --batch instead, where
+    /// its ensemble simulates the resting beads.
     #[arg(long, value_name = "DIR")]
     pub empty: Option<PathBuf>,
     /// Drive harmonics compared: 1 is fitted, 2..N check the force's shape.

@@ -672,7 +672,9 @@ fn prepare(r: &Recording, empty: bool, exp: &Experiment, k_max: usize) -> Result
     let hint = r.drive_hint_hz.unwrap_or(d.freq_hz);
     let s = &exp.sensors;
     let base_opts = PowerOptions {
-        drive_hint_hz: Some(hint),
+        // The search is free unless meta.toml names the drive, so that a
+        // recording of another experiment is caught below with a clear message.
+        drive_hint_hz: r.drive_hint_hz,
         particle_mass_kg: (!empty).then(|| exp.particles.mass_kg * exp.particles.n as f64),
         enclosure_mass_kg: d.enclosure_mass_kg,
         lag_s: s.accel.lag_s - s.force.lag_s,
