@@ -675,7 +675,7 @@ fn prepare(r: &Recording, empty: bool, exp: &Experiment, k_max: usize) -> Result
         // The search is free unless meta.toml names the drive, so that a
         // recording of another experiment is caught below with a clear message.
         drive_hint_hz: r.drive_hint_hz,
-        particle_mass_kg: (!empty).then(|| exp.particles.mass_kg * exp.particles.n as f64),
+        particle_mass_kg: (!empty).then_some(exp.particles.mass_kg * exp.particles.n as f64),
         enclosure_mass_kg: d.enclosure_mass_kg,
         lag_s: s.accel.lag_s - s.force.lag_s,
         accel_highpass_hz: s.accel.highpass_hz,
