@@ -98,8 +98,9 @@ pub struct ParticleRow {
 #[derive(Debug, Clone, Default)]
 pub struct ShakerRecord {
     pub t_s: Vec<f64>,
-    /// Force the shaker applies to the enclosure: M_enc a + the beads'
-    /// wall impulses per sample interval (N).
+    /// Force the shaker applies to the enclosure: M_enc a + c v (air
+    /// damping, `drive.air_damping_n_s_m`) + the beads' wall impulses per
+    /// sample interval (N), then the sensor chain (with `sensors.*.gain`).
     pub force_n: Vec<f64>,
     pub accel_m_s2: Vec<f64>,
     /// The exact dissipated power over the recorded whole periods.
