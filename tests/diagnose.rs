@@ -57,7 +57,12 @@ fn check(d: &Diagnosis, cause: &str, truth: &[(&str, f64)]) {
             )
         })
         .collect();
-    eprintln!("cause {} candidates:\n  {}", d.cause, summary.join("\n  "));
+    eprintln!(
+        "planted {cause} {truth:?}; named {} (ambiguous with {:?}); candidates:\n  {}",
+        d.cause,
+        d.ambiguous_with,
+        summary.join("\n  ")
+    );
     assert_eq!(d.cause, cause, "{summary:#?}");
     let m = d.extended_model.as_ref().unwrap();
     for (name, want) in truth {
@@ -144,7 +149,7 @@ fn anchor_disturbance_is_unexplained() {
 #[test]
 fn finds_velocity_dependent_restitution() {
     let mut rng = ChaCha8Rng::seed_from_u64(63);
-    let v_ref = 10f64.powf(rng.random_range(-1.3..-0.3));
+    let v_ref = 10f64.powf(rng.random_range(-1.7..-0.7));
     let mut e = base();
     e.restitution.viscoelastic_v_ref_m_s = Some(v_ref);
     let d = run(&measured(&e, 5003, 1.0), &base());

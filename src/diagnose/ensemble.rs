@@ -47,7 +47,7 @@ pub fn simulate_members(exp: &Experiment, s: &Sampling) -> Result<Vec<Member>> {
             e.run.duration_s = s.duration_s + 2.0 / s.sample_hz;
             e.run.sample_hz = s.sample_hz;
             let run = simulate(&e, &SimOptions::default())?;
-            let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x6e6f_6973_65u64);
+            let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x006e_6f69_7365_u64);
             let normal = Normal::new(0.0, s.noise_m.max(0.0)).expect("finite noise");
             let t_s = run.trajectory.iter().map(|r| r.t_s).collect();
             let x_m = run

@@ -15,7 +15,8 @@
 //!   for a symmetric decay about the rest position (a linear decay cancels);
 //! * **energy envelope**: k var(x) over consecutive windows of one period,
 //!   the oscillation's energy, through the low-amplitude tail to the record's end;
-//! * **rest offset**: the mean of x over the last quarter of the record.
+//! * **rest offset**: the mean of x over the last quarter of the record,
+//!   over whole periods while it still oscillates.
 //!
 //! Times are measured from the release (the first turning point). The number
 //! of turning points used, the window length and the record length form a
@@ -198,14 +199,30 @@ pub fn extract(t_s: &[f64], x_m: &[f64], tps: &[(f64, f64)], layout: &Layout) ->
         });
         j0 = j1;
     }
-    let from = start + t_s[start..].partition_point(|&t| t < 0.75 * layout.duration_s);
-    let tail = &x_m[from..];
-    out.push(if tail.len() >= 4 {
-        Some(tail.iter().sum::<f64>() / tail.len() as f64)
-    } else {
-        None
-    });
+    out.push(rest_offset(t_s, x_m, tps, 0.75 * layout.duration_s));
     out
+}
+
+/// Mean of x from `from_s` to the end, over whole periods where the record
+/// still oscillates: between the first turning point after `from_s` and the
+/// last one of the same kind (a partial period would bias the mean by up to
+/// the amplitude). A plain mean where fewer than three turning points remain.
+fn rest_offset(t_s: &[f64], x_m: &[f64], tps: &[(f64, f64)], from_s: f64) -> Option<f64> {
+    let late: Vec<f64> = tps.iter().map(|p| p.0).filter(|&t| t >= from_s).collect();
+    let (a, b) = if late.len() >= 3 {
+        let last = if (late.len() - 1).is_multiple_of(2) {
+            late.len() - 1
+        } else {
+            late.len() - 2
+        };
+        (late[0], late[last])
+    } else {
+        (from_s, f64::INFINITY)
+    };
+    let i0 = t_s.partition_point(|&t| t < a);
+    let i1 = t_s.partition_point(|&t| t <= b);
+    let w = &x_m[i0..i1];
+    (w.len() >= 4).then(|| w.iter().sum::<f64>() / w.len() as f64)
 }
 
 /// Time at which x crosses the midline of two turning points, by linear

@@ -33,8 +33,14 @@
 //!    threshold. Otherwise the candidate with the lowest held-out error is
 //!    the cause if its held-out feature error falls below the held-out
 //!    threshold (the extended model predicts like the physics that made the
-//!    data); else `unexplained`. Candidates that explain the data within 20 %
-//!    of the best held-out error are reported as ambiguous with it, with
+//!    data); else `unexplained`. Among candidates that fit as well as a
+//!    typical member (held-out error below the same distribution's 90 %
+//!    point), the one with the fewest parameters wins (Occam: a
+//!    two-parameter candidate always fits a little better), then the lowest
+//!    held-out error; if none is typical, the lowest held-out error among
+//!    those that explain. Candidates that
+//!    also explain the data within 20 % of the cause's held-out error (or of
+//!    1, the ensemble's own level) are reported as ambiguous with it, with
 //!    the measurement that would separate them. The extended model is then
 //!    rerun with K fresh arrangements, and the gain is the held-out error
 //!    before and after.
@@ -149,6 +155,8 @@ pub struct Candidate {
     pub feature_error: f64,
     /// Whether the extended model predicts the held-out half within the ensemble's scatter.
     pub explains: bool,
+    /// Whether it does so as well as a typical ensemble member (the 90 % point).
+    pub typical: bool,
     /// Fit iterations and simulations run.
     pub iterations: usize,
     /// `gdamp simulate` flags that switch the effect on.
@@ -249,15 +257,23 @@ pub struct Diagnosis {
 /// fitted nu alone gave 3 false alarms, this bound 1. The quantile is Wilson
 /// and Hilferty's cube-root approximation; never below the largest score.
 fn threshold(v: &[f64], groups: usize) -> f64 {
+    quantile(v, groups, 2.5758)
+}
+
+/// The point of the same scaled chi-square at the normal quantile `z`.
+fn quantile(v: &[f64], groups: usize, z: f64) -> f64 {
     let n = v.len() as f64;
     let mean = v.iter().sum::<f64>() / n;
     let var = v.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / (n - 1.0).max(1.0);
     let nu = (2.0 * mean * mean / var.max(1e-300)).clamp(1.0, (groups.max(2) - 1) as f64);
-    const Z995: f64 = 2.5758;
     let c = 2.0 / (9.0 * nu);
-    let q = (1.0 - c + Z995 * c.sqrt()).powi(3);
+    let q = (1.0 - c + z * c.sqrt()).powi(3);
     let max = v.iter().cloned().fold(0.0, f64::max);
-    (mean * q).max(max)
+    if z > 2.0 {
+        (mean * q).max(max)
+    } else {
+        mean * q
+    }
 }
 
 /// Everything fixed once per diagnosis.
@@ -742,10 +758,10 @@ pub fn diagnose(rec: &DecayRecord, exp: &Experiment, opts: &DiagnoseOptions) -> 
         &base_stats.leave_one_out(&ctx.defs, &ctx.all_set),
         n_groups(&ctx.all_set),
     );
-    let tau_held = threshold(
-        &base_stats.leave_one_out(&ctx.defs, &ctx.held_set),
-        n_groups(&ctx.held_set),
-    );
+    let loo_held = base_stats.leave_one_out(&ctx.defs, &ctx.held_set);
+    let tau_held = threshold(&loo_held, n_groups(&ctx.held_set));
+    // The 90 % point: a candidate below it fits as a typical member would.
+    let typical_held = quantile(&loo_held, n_groups(&ctx.held_set), 1.2816);
     let significant = score_all > tau_all;
     let chi2 = |z: &[Option<f64>]| z.iter().flatten().map(|z| z * z).sum::<f64>();
     let n_feat = z0.iter().flatten().count().max(1) as f64;
@@ -794,13 +810,28 @@ pub fn diagnose(rec: &DecayRecord, exp: &Experiment, opts: &DiagnoseOptions) -> 
                 delta_bic: chi2(&z) + spec.len() as f64 * n_feat.ln() - chi2_base,
                 feature_error: all,
                 explains: held <= tau_held,
+                typical: held <= typical_held,
                 iterations: out.iterations,
                 flags: effect.flags(&base, &nat),
                 effect: Some(effect),
                 natural: nat,
             });
         }
-        candidates.sort_by(|a, b| a.heldout_error.total_cmp(&b.heldout_error));
+        // Occam: among the candidates that fit as a typical member would,
+        // the one with the fewest parameters (then the lowest held-out
+        // error): a candidate with more parameters can always fit a little
+        // better. Then the others that explain, by held-out error.
+        candidates.sort_by(|a, b| {
+            b.typical
+                .cmp(&a.typical)
+                .then(b.explains.cmp(&a.explains))
+                .then(if a.typical && b.typical {
+                    a.params.len().cmp(&b.params.len())
+                } else {
+                    std::cmp::Ordering::Equal
+                })
+                .then(a.heldout_error.total_cmp(&b.heldout_error))
+        });
     }
 
     let mut plot = PlotData {
@@ -823,7 +854,9 @@ pub fn diagnose(rec: &DecayRecord, exp: &Experiment, opts: &DiagnoseOptions) -> 
         };
         let ambiguous: Vec<String> = candidates[1..]
             .iter()
-            .filter(|c| best.explains && c.explains && c.heldout_error <= 1.2 * best.heldout_error)
+            .filter(|c| {
+                best.explains && c.explains && c.heldout_error <= 1.2 * best.heldout_error.max(1.0)
+            })
             .map(|c| c.name.clone())
             .collect();
         let would_resolve = (!ambiguous.is_empty()).then(|| {
