@@ -12,11 +12,13 @@
 //! * [`diagnose`]: what the simulation gets wrong, and why (free decay and shaker);
 //! * [`predict`]: the seeds' closed-form design formulas;
 //! * [`io`]: CSV tables and atomic output files; [`plot`]: PNG/SVG figures;
+//! * [`demo`]: the whole pipeline on made-up data (`gdamp demo`);
 //! * [`shard`]: `--shard I/N` splits of batch commands and `gdamp merge`.
 //!
 //! Units are SI and in every name (`dt_s`, `radius_px`, `force_n`).
 
 pub mod config;
+pub mod demo;
 pub mod diagnose;
 pub mod error;
 pub mod friction;

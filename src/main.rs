@@ -32,6 +32,8 @@ enum Command {
     Diagnose(cli::diagnose::Cmd),
     /// Closed-form design predictions of the seeds.
     Predict(cli::predict::Cmd),
+    /// The whole pipeline on data it makes itself, truth beside each figure.
+    Demo(cli::demo::Cmd),
     /// Join the tables of `--shard I/N` runs into the one an unsharded run writes.
     Merge(cli::merge::Cmd),
 }
@@ -60,6 +62,7 @@ fn main() -> ExitCode {
         Command::Predict(a) => cli::predict::run(a),
         Command::Diagnose(a) => cli::diagnose::run(a),
         Command::Merge(a) => cli::merge::run(a),
+        Command::Demo(a) => cli::demo::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

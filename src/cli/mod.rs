@@ -1,6 +1,7 @@
 //! The binary's argument parsing: one module per subcommand, each calling one
 //! library function and printing its result.
 
+pub mod demo;
 pub mod diagnose;
 pub mod diagnose_shaker;
 pub mod experiment;
