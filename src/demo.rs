@@ -612,6 +612,19 @@ pub fn run_demo(opts: &DemoOptions) -> Result<DemoReport> {
     let t5 = Instant::now();
     let mut shaker = preset("sack2013")?;
     shaker.run.duration_s = opts.scan_duration_s;
+    if let Some(d) = &shaker.drive {
+        // the estimator needs a few drive periods after the transient
+        let need = d.transient_s + 4.0 / d.freq_hz;
+        if !(opts.scan_duration_s >= need) {
+            return Err(Error::param(
+                "scan-duration-s",
+                format!(
+                    "expected at least {need:.2} s (the {:.1} s transient and 4 drive periods), got {}",
+                    d.transient_s, opts.scan_duration_s
+                ),
+            ));
+        }
+    }
     let measure = |rec: &crate::sim::ShakerRecord| -> Result<crate::sim::scan::Measured> {
         let r = crate::power::measure_shaker_record(rec, &shaker)?;
         Ok((r.power_w, r.efficiency))
