@@ -615,7 +615,7 @@ pub fn run_demo(opts: &DemoOptions) -> Result<DemoReport> {
     if let Some(d) = &shaker.drive {
         // the estimator needs a few drive periods after the transient
         let need = d.transient_s + 4.0 / d.freq_hz;
-        if !(opts.scan_duration_s >= need) {
+        if opts.scan_duration_s.is_nan() || opts.scan_duration_s < need {
             return Err(Error::param(
                 "scan-duration-s",
                 format!(
