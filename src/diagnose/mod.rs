@@ -313,32 +313,33 @@ impl Context<'_> {
         Ok(m)
     }
 
-    /// Fit residuals: sqrt(weight) z on the fit half, spread of the baseline.
+    /// Fit residuals of the measurement: sqrt(weight) z on the fit half,
+    /// with the baseline's spread; [`Z_MISSING`] where the ensemble lacks a feature.
     fn residuals(&self, st: &Stats, spread: &[f64]) -> DVector<f64> {
-        let f = (1.0 + 1.0 / st.k().max(1) as f64).sqrt();
-        let r: Vec<f64> = (0..self.defs.len())
-            .filter(|&j| self.fit_set[j] && self.measured[j].is_some())
-            .map(|j| {
-                let w = self.weight[j].sqrt();
-                match (self.measured[j], st.mean[j]) {
-                    (Some(m), Some(mu)) => w * (m - mu) / (spread[j] * f),
-                    _ => w * Z_MISSING,
-                }
-            })
-            .collect();
-        DVector::from_vec(r)
+        self.weighted_z(st, spread, |j| self.measured[j], Z_MISSING)
     }
 
-    /// Residuals of member `i` of `st` taken as the measurement.
+    /// The same for member `i` of `st` taken as the measurement (0 where
+    /// either lacks the feature).
     fn member_residuals(&self, st: &Stats, i: usize, spread: &[f64]) -> DVector<f64> {
+        self.weighted_z(st, spread, |j| st.members[i][j], 0.0)
+    }
+
+    fn weighted_z(
+        &self,
+        st: &Stats,
+        spread: &[f64],
+        value: impl Fn(usize) -> Option<f64>,
+        missing: f64,
+    ) -> DVector<f64> {
         let f = (1.0 + 1.0 / st.k().max(1) as f64).sqrt();
         let r: Vec<f64> = (0..self.defs.len())
             .filter(|&j| self.fit_set[j] && self.measured[j].is_some())
             .map(|j| {
                 let w = self.weight[j].sqrt();
-                match (st.members[i][j], st.mean[j]) {
+                match (value(j), st.mean[j]) {
                     (Some(m), Some(mu)) => w * (m - mu) / (spread[j] * f),
-                    _ => 0.0,
+                    _ => w * missing,
                 }
             })
             .collect();
