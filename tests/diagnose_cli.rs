@@ -8,24 +8,29 @@ fn gdamp() -> Command {
     Command::new(env!("CARGO_BIN_EXE_gdamp"))
 }
 
-fn simulate(dir: &Path, extra: &[&str]) {
-    let out = gdamp()
-        .args([
-            "simulate",
-            "--preset",
-            "bannerman2011",
-            "--sample-hz",
-            "500",
-            "--out",
-        ])
-        .arg(dir)
-        .args(extra)
-        .output()
-        .unwrap();
+/// Runs `cmd` and fails the test with its stderr unless it succeeds.
+fn run_ok(cmd: &mut Command) {
+    let out = cmd.output().unwrap();
     assert!(
         out.status.success(),
         "{}",
         String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+fn simulate(dir: &Path, extra: &[&str]) {
+    run_ok(
+        gdamp()
+            .args([
+                "simulate",
+                "--preset",
+                "bannerman2011",
+                "--sample-hz",
+                "500",
+                "--out",
+            ])
+            .arg(dir)
+            .args(extra),
     );
 }
 
@@ -192,48 +197,27 @@ fn pipeline_from_video() {
     let sim = dir.path().join("sim");
     let frames = dir.path().join("frames");
     let track = dir.path().join("track");
-    let out = gdamp()
-        .args(["simulate", "--preset", "bannerman2011", "--seed", "4242"])
-        .args([
-            "--spring-damping-n-s-m",
-            "0.03",
-            "--particles",
-            "--sample-hz",
-            "100",
-        ])
-        .arg("--out")
-        .arg(&sim)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    run_ok(
+        gdamp()
+            .args(["simulate", "--preset", "bannerman2011", "--seed", "4242"])
+            .args([
+                "--spring-damping-n-s-m",
+                "0.03",
+                "--particles",
+                "--sample-hz",
+                "100",
+            ])
+            .arg("--out")
+            .arg(&sim),
     );
-    let out = gdamp()
-        .arg("render")
-        .arg(&sim)
-        .args(["--fps", "100", "--seed", "3", "--out"])
-        .arg(&frames)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    run_ok(
+        gdamp()
+            .arg("render")
+            .arg(&sim)
+            .args(["--fps", "100", "--seed", "3", "--out"])
+            .arg(&frames),
     );
-    let out = gdamp()
-        .arg("track")
-        .arg(&frames)
-        .arg("--out")
-        .arg(&track)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    run_ok(gdamp().arg("track").arg(&frames).arg("--out").arg(&track));
     let traj = track.join("trajectory.csv");
     let (code, out, err) = diagnose(&[
         traj.to_str().unwrap(),
