@@ -338,6 +338,101 @@ fn track_over_folders_shards_and_merges_like_one_run() {
     assert_bad(&o, &["cam_a", "folder names must differ"]);
 }
 
+/// A short sack2013 experiment (1 s transient, 4 recorded periods at
+/// 5 kHz), three simulated recordings of it and a broken one.
+fn shaker_batch(root: &Path) -> (PathBuf, PathBuf) {
+    let mut e = gdamp::config::preset("sack2013").unwrap();
+    let d = e.drive.as_mut().unwrap();
+    d.enclosure_mass_kg = 0.5;
+    d.transient_s = 1.0;
+    e.run.duration_s = 2.0;
+    e.run.sample_hz = 5_000.0;
+    let cfg = root.join("exp.toml");
+    std::fs::write(&cfg, e.to_toml()).unwrap();
+    let dir = root.join("recordings");
+    for k in 0..3 {
+        let mut r = e.clone();
+        r.run.seed = 40 + k;
+        r.sensors.force.gain = [1.0, 1.0, 1.05][k as usize];
+        let run = gdamp::sim::simulate(&r, &Default::default()).unwrap();
+        gdamp::sim::write_run(&run, &r, &dir.join(format!("r{k}"))).unwrap();
+    }
+    let bad = dir.join("r1b_broken");
+    std::fs::create_dir_all(&bad).unwrap();
+    std::fs::write(bad.join("force.csv"), "t_s,force_n\n").unwrap();
+    (cfg, dir)
+}
+
+#[test]
+fn diagnose_each_shards_merge_to_the_single_run_byte_for_byte() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (cfg, dir) = shaker_batch(tmp.path());
+    let diagnose = |table: &Path, shard: Option<&str>| {
+        let mut args = vec![
+            "diagnose",
+            "--config",
+            s(&cfg),
+            "--batch",
+            s(&dir),
+            "--ensemble",
+            "4",
+            "--each",
+            s(table),
+            "--json",
+        ];
+        if let Some(spec) = shard {
+            args.extend(["--shard", spec]);
+        }
+        gdamp(&args)
+    };
+    let single = tmp.path().join("single/each.csv");
+    let o = diagnose(&single, None);
+    // the broken recording fails (exit 1), the others are diagnosed
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("one JSON object");
+    assert_eq!(v["recordings"], 4);
+    assert_eq!(v["failed"], 1);
+    let want = read(&single);
+    let text = String::from_utf8_lossy(&want).into_owned();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines[0], gdamp::diagnose::shaker::each::EACH_HEADER);
+    assert_eq!(lines.len(), 5);
+    // sorted by name; the broken one's row says why
+    assert!(lines[1].starts_with("r0,ok,"), "{}", lines[1]);
+    assert!(lines[3].starts_with("r1b_broken,failed,"), "{}", lines[3]);
+    assert!(lines[3].contains("accel.csv"), "{}", lines[3]);
+    // the 5 % force gain planted in r2 is among its explanations
+    assert!(lines[4].starts_with("r2,ok,"), "{}", lines[4]);
+    assert!(lines[4].contains("force-gain"), "{}", lines[4]);
+
+    let shards = tmp.path().join("shards/each.csv");
+    for (i, n) in [(0, 2), (1, 2)] {
+        let spec = format!("{i}/2");
+        let o = diagnose(&shards, Some(&spec));
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("one JSON object");
+        assert_eq!(
+            (v["shard"].as_str(), v["recordings"].as_u64()),
+            (Some(spec.as_str()), Some(n))
+        );
+        assert_eq!(v["recordings_total"], 4);
+    }
+    let o = gdamp(&["merge", s(&shards)]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(read(&shards), want, "merged each.csv differs");
+
+    // --shard needs --each, --each needs --batch
+    let o = gdamp(&[
+        "diagnose",
+        "--config",
+        s(&cfg),
+        "--batch",
+        s(&dir),
+        "--shard",
+        "0/2",
+    ]);
+    assert_bad(&o, &["--each"]);
+}
+
 #[test]
 fn bad_shard_specs_exit_2_with_the_expected_form() {
     let tmp = tempfile::tempdir().unwrap();

@@ -3,8 +3,9 @@
 //! [`gdamp::diagnose::shaker::diagnose_shaker`].
 
 use clap::Args;
+use gdamp::diagnose::shaker::each::EachOptions;
 use gdamp::diagnose::shaker::{self, ShakerDiagnoseOptions, ShakerDiagnosis};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// Flags of the shaker diagnosis.
 #[derive(Debug, Clone, Args)]
@@ -25,6 +26,16 @@ pub struct ShakerArgs {
     /// its ensemble simulates the resting beads.
     #[arg(long, value_name = "DIR")]
     pub empty: Option<PathBuf>,
+    /// Diagnose each recording of --batch on its own instead of jointly,
+    /// writing one row per recording to this CSV (`recording,status,cause,
+    /// ambiguous_with,cause_params,...`).
+    #[arg(long, value_name = "TABLE.csv", requires = "batch")]
+    pub each: Option<PathBuf>,
+    /// With --each: diagnose only share I of N (0-based) of the batch,
+    /// writing TABLE.shard-I-of-N.csv and its manifest; `gdamp merge
+    /// TABLE.csv` joins the shares into what one run writes.
+    #[arg(long, value_name = "I/N", requires = "each")]
+    pub shard: Option<gdamp::shard::Shard>,
     /// Drive harmonics compared: 1 is fitted, 2..N check the force's shape.
     #[arg(long, value_name = "N", default_value_t = 6)]
     pub harmonics: usize,
@@ -43,6 +54,9 @@ impl ShakerArgs {
 /// Runs the shaker diagnosis.
 pub fn run(args: &super::diagnose::Cmd) -> anyhow::Result<()> {
     let s = &args.shaker;
+    if let (Some(table), Some(dir)) = (&s.each, &s.batch) {
+        return run_each(args, dir, table);
+    }
     let recordings = match (&s.force, &s.accel, &s.batch) {
         (Some(f), Some(a), None) => vec![shaker::read_pair(f, a)?],
         (None, None, Some(dir)) => shaker::read_batch(dir)?,
@@ -58,14 +72,7 @@ pub fn run(args: &super::diagnose::Cmd) -> anyhow::Result<()> {
         None => None,
     };
     let exp = args.exp.load(None)?;
-    let opts = ShakerDiagnoseOptions {
-        ensemble: args.ensemble,
-        seed: args.seed,
-        harmonics: s.harmonics,
-        ambiguity_delta_bic: s.ambiguity_bic,
-        progress: !args.json,
-        ..ShakerDiagnoseOptions::default()
-    };
+    let opts = options(args);
     let d = shaker::diagnose_shaker(&recordings, empty.as_deref(), &exp, &opts)?;
     if let Some(dir) = &args.report {
         let path = shaker::write_report(&d, dir)?;
@@ -76,6 +83,65 @@ pub fn run(args: &super::diagnose::Cmd) -> anyhow::Result<()> {
     }
     print_summary(&d);
     Ok(())
+}
+
+/// `--batch DIR --each TABLE.csv [--shard I/N]`: one diagnosis per recording.
+fn run_each(args: &super::diagnose::Cmd, dir: &Path, table: &Path) -> anyhow::Result<()> {
+    let s = &args.shaker;
+    let empty = match &s.empty {
+        Some(d) => Some(shaker::read_batch(d)?),
+        None => None,
+    };
+    let exp = args.exp.load(None)?;
+    let opts = EachOptions {
+        diagnose: options(args),
+        shard: s.shard,
+        progress: !args.json,
+    };
+    let report = shaker::each::diagnose_each(dir, empty.as_deref(), &exp, table, &opts)?;
+    if args.json {
+        super::print_json(&serde_json::json!({
+            "table": report.table,
+            "shard": report.shard.map(|s| s.to_string()),
+            "recordings": report.rows.len(),
+            "recordings_total": report.recordings_total,
+            "failed": report.failed,
+            "rows": report.rows,
+        }))?;
+    } else {
+        for r in &report.rows {
+            match (&r.cause, &r.error) {
+                (Some(c), _) => println!("{}: {c}", r.recording),
+                (None, Some(e)) => println!("{}: failed: {e}", r.recording),
+                (None, None) => {}
+            }
+        }
+        println!("table: {}", report.table.display());
+    }
+    if report.failed > 0 {
+        return Err(crate::ExitStatus(
+            1,
+            format!(
+                "{} of {} recordings failed (see {})",
+                report.failed,
+                report.rows.len(),
+                report.table.display()
+            ),
+        )
+        .into());
+    }
+    Ok(())
+}
+
+fn options(args: &super::diagnose::Cmd) -> ShakerDiagnoseOptions {
+    ShakerDiagnoseOptions {
+        ensemble: args.ensemble,
+        seed: args.seed,
+        harmonics: args.shaker.harmonics,
+        ambiguity_delta_bic: args.shaker.ambiguity_bic,
+        progress: !args.json,
+        ..ShakerDiagnoseOptions::default()
+    }
 }
 
 fn print_summary(d: &ShakerDiagnosis) {

@@ -38,6 +38,16 @@ pub fn read_pair(force: &Path, accel: &Path) -> Result<Recording> {
     load(name, force, accel, &dir)
 }
 
+/// Reads one recording folder of a batch (`force.csv`, `accel.csv`, optional
+/// `meta.toml` and `truth.json`), named after the folder.
+pub fn read_recording_dir(sub: &Path) -> Result<Recording> {
+    let name = sub
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    load(name, &sub.join("force.csv"), &sub.join("accel.csv"), sub)
+}
+
 fn load(name: String, force: &Path, accel: &Path, dir: &Path) -> Result<Recording> {
     for p in [force, accel] {
         if !p.is_file() {

@@ -64,6 +64,7 @@
 //! when the harmonics or the fundamental disagree with the frictionless
 //! ensemble.
 
+pub mod each;
 mod ensemble;
 pub mod harmonics;
 mod input;
@@ -72,7 +73,7 @@ mod report;
 pub mod stats;
 pub mod tones;
 
-pub use input::{read_batch, read_pair};
+pub use input::{read_batch, read_pair, read_recording_dir};
 pub use model::Effects;
 pub use report::write_report;
 pub use tones::Tone;
