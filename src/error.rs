@@ -13,29 +13,52 @@ pub enum Error {
     /// A file could not be opened, read or written.
     #[error("{path}: {source}")]
     Io {
+        /// The file or folder.
         path: PathBuf,
+        /// What the operating system said.
         #[source]
         source: std::io::Error,
     },
     /// A value on a given line of a text file is malformed.
     #[error("{path}:{line}: {msg}")]
     Parse {
+        /// The file.
         path: PathBuf,
+        /// The 1-based line number in the file.
         line: u64,
+        /// What is wrong and what was expected.
         msg: String,
     },
     /// A file as a whole is unusable (empty, missing a column, too short...).
     #[error("{path}: {msg}")]
-    File { path: PathBuf, msg: String },
+    File {
+        /// The file or folder.
+        path: PathBuf,
+        /// What is wrong and what was expected.
+        msg: String,
+    },
     /// A parameter (config key or command-line flag) has a bad value.
     #[error("parameter `{key}`: {msg}")]
-    Param { key: String, msg: String },
+    Param {
+        /// The config key (`container.length_m`) or flag (`--box-length-m`).
+        key: String,
+        /// What is wrong and what was expected.
+        msg: String,
+    },
     /// Input that is wrong in a way not tied to one file or parameter.
     #[error("{0}")]
-    Invalid(String),
+    Invalid(
+        /// The message.
+        String,
+    ),
     /// A plot could not be drawn.
     #[error("plot {path}: {msg}")]
-    Plot { path: PathBuf, msg: String },
+    Plot {
+        /// The output file.
+        path: PathBuf,
+        /// The drawing backend's message.
+        msg: String,
+    },
 }
 
 impl Error {

@@ -104,9 +104,13 @@ pub type Series = (String, usize, Vec<(f64, f64)>);
 
 /// A plain x-y line chart: several named series on shared axes.
 pub struct LineChart {
+    /// Caption above the chart.
     pub title: String,
+    /// x-axis label (with its unit).
     pub x_label: String,
+    /// y-axis label (with its unit).
     pub y_label: String,
+    /// The lines, drawn in order.
     pub series: Vec<Series>,
     /// Draw points as well as lines.
     pub markers: bool,

@@ -11,7 +11,9 @@ type Column<R> = (&'static str, fn(&R) -> f64);
 
 /// Two panels: displacement (mm) and energy (J) against time.
 pub struct RunFigure<'a> {
+    /// The simulation run drawn.
     pub run: &'a SimRun,
+    /// Caption above the top panel.
     pub title: String,
 }
 
