@@ -178,7 +178,12 @@ fn pipeline() -> Pipeline {
             170,
             92,
             "experiment.toml",
-            &["--preset bannerman2011", "--preset sack2013", "or --config FILE", "+ override flags"],
+            &[
+                "--preset bannerman2011",
+                "--preset sack2013",
+                "or --config FILE",
+                "+ override flags",
+            ],
         ),
         // 1
         cmd(
@@ -187,7 +192,11 @@ fn pipeline() -> Pipeline {
             180,
             92,
             "gdamp simulate",
-            &["event-driven beads", "free decay or shaker", "ground truth beside"],
+            &[
+                "event-driven beads",
+                "free decay or shaker",
+                "ground truth beside",
+            ],
         ),
         // 2
         data(
@@ -196,7 +205,10 @@ fn pipeline() -> Pipeline {
             190,
             76,
             "run/",
-            &["trajectory.csv (t_s,box_x_m,...)", "particles.csv, energy.csv"],
+            &[
+                "trajectory.csv (t_s,box_x_m,...)",
+                "particles.csv, energy.csv",
+            ],
         ),
         // 3
         cmd(
@@ -232,7 +244,11 @@ fn pipeline() -> Pipeline {
             170,
             92,
             "gdamp track",
-            &["gradient Hough circles", "box walls, linking", "--overlay, --json"],
+            &[
+                "gradient Hough circles",
+                "box walls, linking",
+                "--overlay, --json",
+            ],
         ),
         // 7
         data(
@@ -241,7 +257,11 @@ fn pipeline() -> Pipeline {
             210,
             92,
             "track out/",
-            &["trajectory.csv (t_s,box_x_m,", "  granulate_x_m,n_beads)", "tracks.csv, box.csv"],
+            &[
+                "trajectory.csv (t_s,box_x_m,",
+                "  granulate_x_m,n_beads)",
+                "tracks.csv, box.csv",
+            ],
         ),
         // 8
         cmd(
@@ -259,7 +279,11 @@ fn pipeline() -> Pipeline {
             220,
             92,
             "gdamp diagnose",
-            &["measured vs simulated ensemble", "names the cause, fits its size,", "gain of the extended model"],
+            &[
+                "measured vs simulated ensemble",
+                "names the cause, fits its size,",
+                "gain of the extended model",
+            ],
         ),
         // 10
         data(
@@ -286,7 +310,11 @@ fn pipeline() -> Pipeline {
             190,
             92,
             "gdamp power",
-            &["FFT power, energy/cycle,", "Gamma, efficiency;", "--batch DIR -> map.csv"],
+            &[
+                "FFT power, energy/cycle,",
+                "Gamma, efficiency;",
+                "--batch DIR -> map.csv",
+            ],
         ),
         // 13
         cmd(
@@ -295,7 +323,10 @@ fn pipeline() -> Pipeline {
             250,
             76,
             "gdamp predict",
-            &["the seeds' closed-form design formulas", "(L_opt, Gamma_opt, A_crit, E_max)"],
+            &[
+                "the seeds' closed-form design formulas",
+                "(L_opt, Gamma_opt, A_crit, E_max)",
+            ],
         ),
         // 14
         data(

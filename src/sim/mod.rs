@@ -69,10 +69,16 @@ pub struct SimOptions {
 /// One sample of `trajectory.csv`.
 #[derive(Debug, Clone, Copy, Serialize)]
 pub struct TrajectoryRow {
+    /// Time (s): 0 at the release (free decay) or at the drive's start.
     pub t_s: f64,
+    /// Box centre along x (m): 0 at the spring's rest position (free decay)
+    /// or at the drive's centre (shaker).
     pub box_x_m: f64,
+    /// Box velocity (m/s).
     pub box_v_m_s: f64,
+    /// The beads' centre of mass along x, in the same frame (m).
     pub granulate_x_m: f64,
+    /// The beads' centre-of-mass velocity (m/s).
     pub granulate_v_m_s: f64,
 }
 
@@ -80,13 +86,21 @@ pub struct TrajectoryRow {
 /// energy; `total_j` adds gravitational potential energy when there is gravity.
 #[derive(Debug, Clone, Copy, Serialize)]
 pub struct EnergyRow {
+    /// Time (s), as in [`TrajectoryRow::t_s`].
     pub t_s: f64,
+    /// The box's kinetic energy.
     pub box_j: f64,
+    /// The spring's potential energy (with its cubic term, if any).
     pub spring_j: f64,
+    /// The beads' kinetic energy (translation and rotation).
     pub granulate_j: f64,
+    /// Box + spring + granulate (+ gravitational potential energy).
     pub total_j: f64,
+    /// Cumulative loss in bead-bead collisions.
     pub loss_pp_j: f64,
+    /// Cumulative loss in collisions with the two end walls.
     pub loss_end_walls_j: f64,
+    /// Cumulative loss in collisions with the side walls.
     pub loss_side_walls_j: f64,
     /// Energy taken by the spring's dashpot (`spring.damping_n_s_m`).
     pub loss_dashpot_j: f64,
@@ -100,21 +114,30 @@ pub struct EnergyRow {
 /// One bead at one sample of `particles.csv`.
 #[derive(Debug, Clone, Copy, Serialize)]
 pub struct ParticleRow {
+    /// Time (s), as in [`TrajectoryRow::t_s`].
     pub t_s: f64,
+    /// Bead number, 0-based, the same at every sample.
     pub id: usize,
+    /// Centre along x (the spring's axis), in the frame of `box_x_m` (m).
     pub x_m: f64,
+    /// Centre along y (m).
     pub y_m: f64,
+    /// Centre along z, the camera's viewing axis (m).
     pub z_m: f64,
 }
 
 /// Sensor records of a driven (shaker) run.
 #[derive(Debug, Clone, Default)]
 pub struct ShakerRecord {
+    /// Sample times (s) in the run's clock, from the first whole period
+    /// after `drive.transient_s`.
     pub t_s: Vec<f64>,
     /// Force the shaker applies to the enclosure: M_enc a + c v (air
     /// damping, `drive.air_damping_n_s_m`) + the beads' wall impulses per
     /// sample interval (N), then the sensor chain (with `sensors.*.gain`).
     pub force_n: Vec<f64>,
+    /// The enclosure's acceleration through the accelerometer chain
+    /// (`sensors.accel`: lag, high-pass, gain, noise, ADC) (m/s^2).
     pub accel_m_s2: Vec<f64>,
     /// The exact dissipated power over the recorded whole periods.
     pub truth: Option<ShakerTruth>,
@@ -125,17 +148,25 @@ pub struct ShakerRecord {
 pub struct Summary {
     /// Collisions processed.
     pub events: u64,
+    /// Collisions per second of wall-clock time.
     pub events_per_s: f64,
+    /// Wall-clock time of the run (s).
     pub wall_s: f64,
     /// Bookkeeping steps of the end-wall search (not collisions).
     pub rechecks: u64,
+    /// Bead-bead collisions.
     pub pair_collisions: u64,
+    /// Bead collisions with the two end walls.
     pub end_wall_collisions: u64,
+    /// Bead collisions with the side walls.
     pub side_wall_collisions: u64,
     /// E(end) / E(0).
     pub energy_fraction_final: f64,
+    /// First time 50 % of the initial energy is lost (s); `None` if never.
     pub t_loss_50_s: Option<f64>,
+    /// First time 90 % is lost (s).
     pub t_loss_90_s: Option<f64>,
+    /// First time 95 % is lost (s): seed 000's figure of merit.
     pub t_loss_95_s: Option<f64>,
     /// Largest bead-bead or bead-wall overlap seen at the samples (m);
     /// measured only with `SimOptions::check_overlap`, else 0.
@@ -145,14 +176,19 @@ pub struct Summary {
 /// Everything a run produced.
 #[derive(Debug, Clone)]
 pub struct SimRun {
+    /// `trajectory.csv`: one row per sample.
     pub trajectory: Vec<TrajectoryRow>,
+    /// `energy.csv`: one row per sample.
     pub energy: Vec<EnergyRow>,
+    /// `particles.csv`: every bead at every sample (empty unless asked for).
     pub particles: Vec<ParticleRow>,
     /// Total momentum along x of box and beads at each sample (kg m/s).
     pub momentum_x: Vec<f64>,
     /// Spring and dashpot impulse plus gravity impulse, from 0 to each sample (N s).
     pub external_impulse_x: Vec<f64>,
+    /// The sensor records of a driven run (`[drive]`); `None` for free decay.
     pub shaker: Option<ShakerRecord>,
+    /// The headline numbers.
     pub summary: Summary,
 }
 
@@ -310,16 +346,23 @@ pub struct ShakerTruth {
     /// Work done by the walls on the beads per unit time (W); differs from
     /// `power_w` by the change of the beads' kinetic energy over the window.
     pub input_power_w: f64,
+    /// Collision loss per drive period, E = 2 pi P / w (J).
     pub energy_per_cycle_j: f64,
+    /// Start of the window of whole periods (s).
     pub t_start_s: f64,
+    /// Its end (s).
     pub t_end_s: f64,
+    /// Whole drive periods in the window.
     pub periods: usize,
+    /// Drive frequency (Hz).
     pub drive_hz: f64,
+    /// Drive displacement amplitude X (m).
     pub amplitude_m: f64,
     /// Gamma = X w^2 / g.
     pub gamma: f64,
     /// E / E_max with E_max = 4 m_p X^2 w^2, m_p the total bead mass.
     pub efficiency: f64,
+    /// Total bead mass m_p (kg).
     pub particle_mass_kg: f64,
 }
 

@@ -40,18 +40,24 @@ use std::cell::{Cell, RefCell};
 /// Position, velocity and acceleration of the box at one time.
 #[derive(Debug, Clone, Copy)]
 pub struct BoxState {
+    /// Position (m).
     pub x_m: f64,
+    /// Velocity (m/s).
     pub v_m_s: f64,
+    /// Acceleration (m/s^2).
     pub a_m_s2: f64,
 }
 
 /// A box on a spring: constants and the state at the last kick.
 #[derive(Debug, Clone)]
 pub struct SpringBox {
+    /// Box mass M (kg).
     pub mass_kg: f64,
+    /// Spring stiffness k (N/m).
     pub k_n_m: f64,
     /// Dashpot coefficient c (N s/m).
     pub damping_n_s_m: f64,
+    /// Gravity along x (m/s^2).
     pub g_x_m_s2: f64,
     omega0: f64,
     gamma: f64,
@@ -74,7 +80,12 @@ pub enum BoxMotion {
     /// On a cubic or anchor-driven spring, integrated numerically.
     Numeric(NumericBox),
     /// Prescribed x = X sin(w t).
-    Driven { amplitude_m: f64, omega_rad_s: f64 },
+    Driven {
+        /// Displacement amplitude X (m).
+        amplitude_m: f64,
+        /// Angular frequency w (rad/s).
+        omega_rad_s: f64,
+    },
 }
 
 impl SpringBox {
@@ -559,12 +570,15 @@ impl Segment {
 /// series method between kicks (see the module docs).
 #[derive(Debug, Clone)]
 pub struct NumericBox {
+    /// Box mass M (kg).
     pub mass_kg: f64,
+    /// Spring stiffness k (N/m).
     pub k_n_m: f64,
     /// Cubic stiffness k3 (N/m^3).
     pub cubic_n_m3: f64,
     /// Dashpot coefficient c (N s/m).
     pub damping_n_s_m: f64,
+    /// Gravity along x (m/s^2).
     pub g_x_m_s2: f64,
     /// Anchor amplitude U (m).
     pub anchor_amplitude_m: f64,

@@ -21,12 +21,14 @@ use std::path::Path;
 pub struct ScanOptions {
     /// Runs per point (seeds seed, seed+1, ...).
     pub ensemble: usize,
+    /// Progress bar on stderr.
     pub progress: bool,
 }
 
 /// One box length of a scan.
 #[derive(Debug, Clone, Serialize)]
 pub struct ScanPoint {
+    /// Box length L of this point (m).
     pub box_length_m: f64,
     /// Mean over the ensemble members that reached 95 % (s).
     pub t_loss_95_s: Option<f64>,
@@ -34,17 +36,22 @@ pub struct ScanPoint {
     pub t_loss_95_std_s: Option<f64>,
     /// Members that reached 95 % within the run's duration.
     pub reached: usize,
+    /// Members run.
     pub members: usize,
+    /// Mean over the members that reached 90 % (s).
     pub t_loss_90_s: Option<f64>,
+    /// Collisions over all members.
     pub events: u64,
 }
 
 /// The whole scan.
 #[derive(Debug, Clone, Serialize)]
 pub struct ScanResult {
+    /// One point per box length, in scan order.
     pub points: Vec<ScanPoint>,
     /// Length with the shortest mean 95 % time (m).
     pub best_box_length_m: Option<f64>,
+    /// Simulated time per run (s).
     pub duration_s: f64,
     /// Seed 000 Eq. 17, L_opt = pi Delta0 sqrt(M / (M + N m)) + sigma_layer,
     /// with sigma_layer taken as two bead diameters (seed 000's 19.7 mm for
@@ -290,21 +297,27 @@ pub fn write_scan_split(result: &ScanResult, dir: &Path, split: &Split) -> Resul
 /// One amplitude of a shaker scan.
 #[derive(Debug, Clone, Serialize)]
 pub struct AmplitudePoint {
+    /// Drive displacement amplitude X (m).
     pub amplitude_m: f64,
+    /// Gamma = X w^2 / g.
     pub gamma: f64,
     /// Efficiency from the collision losses (the truth).
     pub efficiency_truth: f64,
     /// Efficiency from the force and acceleration records, by the estimator
     /// passed to [`scan_amplitude`].
     pub efficiency_measured: Option<f64>,
+    /// Collision-loss power, the truth (W).
     pub power_truth_w: f64,
+    /// Power from the force and acceleration records (W).
     pub power_measured_w: Option<f64>,
+    /// Collisions in the run.
     pub events: u64,
 }
 
 /// A shaker amplitude scan (seed 004 Fig. 2).
 #[derive(Debug, Clone, Serialize)]
 pub struct AmplitudeScan {
+    /// One point per amplitude, in scan order.
     pub points: Vec<AmplitudePoint>,
     /// Amplitude of the highest truth efficiency (m).
     pub peak_amplitude_m: Option<f64>,
