@@ -1,6 +1,8 @@
 //! How often a clean record (no planted effect) is called significant: the
 //! false-alarm rate of `gdamp diagnose`'s baseline test, with the feature
-//! error per group. `cargo run --release --example diagnose_calibration [N]`.
+//! error per group, for N clean records sampled at RATE Hz (default 20 at
+//! 500 Hz, noise 33 um = 0.1 px at 0.33 mm/px).
+//! `cargo run --release --example diagnose_calibration [N] [RATE_HZ]`.
 
 use gdamp::config::preset;
 use gdamp::diagnose::{diagnose, DiagnoseOptions};
@@ -15,6 +17,10 @@ fn main() {
         .nth(1)
         .and_then(|s| s.parse().ok())
         .unwrap_or(20);
+    let rate_hz: f64 = std::env::args()
+        .nth(2)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(500.0);
     let exp = preset("bannerman2011").unwrap();
     let opts = DiagnoseOptions {
         candidates: Vec::new(),
@@ -24,7 +30,7 @@ fn main() {
     for seed in 0..n {
         let mut e = exp.clone();
         e.run.seed = 9000 + seed;
-        e.run.sample_hz = 500.0;
+        e.run.sample_hz = rate_hz;
         let run = simulate(&e, &SimOptions::default()).unwrap();
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let noise = Normal::new(0.0, 3.3e-5).unwrap();
@@ -56,5 +62,5 @@ fn main() {
             groups.join(", ")
         );
     }
-    println!("false alarms: {alarms} of {n}");
+    println!("false alarms: {alarms} of {n} at {rate_hz} Hz");
 }
