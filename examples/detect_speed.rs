@@ -7,6 +7,11 @@
 //!
 //! `coarse`: the Hough stage only (no refinement); `reference`: the slow
 //! reference refinement; `full` (default): `detect_circles`.
+//!
+//! One-thread figures are given twice: from wall-clock time and from the
+//! thread's CPU time (Linux `clock_gettime(CLOCK_THREAD_CPUTIME_ID)`), which a
+//! loaded machine inflates less (the wall clock also counts the time the
+//! thread waits for a core).
 
 use gdamp::render::frames::{render_frame, Disc, FrameOptions, GrayFrame, Polarity, Scene};
 use gdamp::track::hough::{detect_circles, detect_circles_reference, HoughOptions};
@@ -41,6 +46,34 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
+/// CPU time of the calling thread (s): `clock_gettime(CLOCK_THREAD_CPUTIME_ID)`
+/// on Linux (exact, unlike the tick-updated `/proc` counters), else `None`.
+fn thread_cpu_s() -> Option<f64> {
+    #[cfg(target_os = "linux")]
+    {
+        #[repr(C)]
+        struct Timespec {
+            tv_sec: i64,
+            tv_nsec: i64,
+        }
+        extern "C" {
+            fn clock_gettime(clk: i32, ts: *mut Timespec) -> i32;
+        }
+        const CLOCK_THREAD_CPUTIME_ID: i32 = 3;
+        let mut ts = Timespec {
+            tv_sec: 0,
+            tv_nsec: 0,
+        };
+        // SAFETY: clock_gettime writes one timespec through a valid pointer
+        let rc = unsafe { clock_gettime(CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+        (rc == 0).then(|| ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9)
+    }
+    #[cfg(not(target_os = "linux"))]
+    {
+        None
+    }
+}
+
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let n_discs: usize = args.first().map_or(Ok(150), |s| s.parse())?;
@@ -68,19 +101,51 @@ fn main() -> anyhow::Result<()> {
     };
     let mpx = 1024.0 * 1024.0 / 1e6;
     let mut found = 0;
-    let mut times = Vec::new();
+    let (mut times, mut cpu) = (Vec::new(), Vec::new());
+    detect(&frames[0])?; // warm up
     for k in 0..reps {
         let f = &frames[k % frames.len()];
+        let c0 = thread_cpu_s();
         let t = Instant::now();
         found = detect(f)?.len();
         times.push(t.elapsed().as_secs_f64());
+        if let (Some(a), Some(b)) = (c0, thread_cpu_s()) {
+            cpu.push(b - a);
+        }
     }
     let t1 = median(times);
+    let c1 = if cpu.is_empty() {
+        f64::NAN
+    } else {
+        median(cpu)
+    };
     println!(
-        "{mode}, {n_discs} discs: one thread {:.2} ms/frame = {:.1} MPx/s (median of {reps}; {found} found in the last)",
+        "{mode}, {n_discs} discs: one thread {:.2} ms/frame = {:.1} MPx/s wall, {:.2} ms = {:.1} MPx/s CPU time (medians of {reps}; {found} found in the last)",
         t1 * 1e3,
-        mpx / t1
+        mpx / t1,
+        c1 * 1e3,
+        mpx / c1
     );
+    // BEGIN stages (cut by scripts/detect_speed_compare.sh for older trees)
+    if mode != "reference" {
+        // where the time goes: median ms per stage (CPU time on Linux)
+        let mut per: Vec<(&str, Vec<f64>)> = Vec::new();
+        for k in 0..reps {
+            let f = &frames[k % frames.len()];
+            for (name, dt) in gdamp::track::hough::detect_stage_times(f, &opts)? {
+                match per.iter_mut().find(|p| p.0 == name) {
+                    Some(p) => p.1.push(dt),
+                    None => per.push((name, vec![dt])),
+                }
+            }
+        }
+        let line: Vec<String> = per
+            .into_iter()
+            .map(|(name, v)| format!("{name} {:.3}", median(v) * 1e3))
+            .collect();
+        println!("  stages (CPU ms, medians): {}", line.join(", "));
+    }
+    // END stages
     let batch: Vec<&GrayFrame> = (0..4).flat_map(|_| frames.iter()).collect();
     let mut tb = Vec::new();
     for _ in 0..5 {
@@ -90,7 +155,7 @@ fn main() -> anyhow::Result<()> {
     }
     let tn = median(tb) / batch.len() as f64;
     println!(
-        "  {} threads over {} frames: {:.1} MPx/s (x{:.2} vs one thread)",
+        "  {} threads over {} frames: {:.1} MPx/s wall (x{:.2} vs one thread's wall)",
         rayon::current_num_threads(),
         batch.len(),
         mpx / tn,

@@ -4,8 +4,9 @@
 //! # Method
 //!
 //! 1. **Gradient.** A 3x3 Sobel operator in integer arithmetic on the raw
-//!    8- or 16-bit rows. Its output divided by 8 is the brightness gradient in
-//!    grey levels per pixel.
+//!    8- or 16-bit rows (8-bit: AVX2, 16 pixels at a time, where the CPU has
+//!    it). Its output divided by 8 is the brightness gradient in grey levels
+//!    per pixel.
 //! 2. **Threshold.** Pixels whose gradient magnitude exceeds the threshold are
 //!    edge pixels. By default the threshold is `threshold_sigmas` times the
 //!    noise of one gradient component, estimated robustly (median absolute
@@ -17,7 +18,9 @@
 //!    per polarity. For a radius range it votes at every whole radius.
 //! 4. **Peaks.** Cells whose 3x3 vote sum reaches `min_votes_fraction` of the
 //!    circumference `2 pi r` are candidates; non-maximum suppression keeps the
-//!    strongest within `min_distance_px`. The coarse centre is the vote-weighted
+//!    strongest within `min_distance_px`. Only the neighbourhoods of the cells
+//!    that reached a ninth of that count while voting are visited (the voting
+//!    lists them), not the whole map. The coarse centre is the vote-weighted
 //!    mean of the accumulator around the peak.
 //! 5. **Refine.** A Gauss-Newton fit, with Huber weights, of a disc image model
 //!    `B + A * clamp((r - rho)/w + 1/2, 0, 1)` (rho: distance of the pixel centre
@@ -233,34 +236,48 @@ fn sobel_row<T: Level>(up: &[T], mid: &[T], dn: &[T], gx: &mut [i32], gy: &mut [
 }
 
 /// Noise standard deviation of one raw Sobel component, from the median
-/// absolute horizontal gradient over every 16th row.
+/// absolute horizontal gradient over every 16th row (the value of rank n/2
+/// of the n values, found by counting: they are small integers).
 fn sobel_noise<T: Level>(px: &[T], w: usize, h: usize) -> f64 {
+    if w < 3 || h < 3 {
+        return 0.0;
+    }
+    // |gx| <= 4 * max level; 8-bit levels count in a small table at once
+    let mut hist: Vec<u32> = vec![0; if T::NARROW { 4 * 255 + 1 } else { 0 }];
     let mut vals: Vec<i32> = Vec::new();
-    let (mut gx, mut gy) = (vec![0i32; w], vec![0i32; w]);
+    let mut n = 0usize;
     let mut r = 1;
     while r + 1 < h {
-        sobel_row(
+        let (up, mid, dn) = (
             &px[(r - 1) * w..r * w],
             &px[r * w..(r + 1) * w],
             &px[(r + 1) * w..(r + 2) * w],
-            &mut gx,
-            &mut gy,
         );
-        vals.extend(gx[1..w - 1].iter().map(|v| v.abs()));
+        for c in 1..w - 1 {
+            let gx = (up[c + 1].i() + 2 * mid[c + 1].i() + dn[c + 1].i())
+                - (up[c - 1].i() + 2 * mid[c - 1].i() + dn[c - 1].i());
+            if T::NARROW {
+                hist[gx.unsigned_abs() as usize] += 1;
+            } else {
+                vals.push(gx.abs());
+            }
+        }
+        n += w - 2;
         r += 16;
     }
-    if vals.is_empty() {
+    if n == 0 {
         return 0.0;
     }
-    // the value of rank len/2, by counting (values are small integers)
-    let mid = vals.len() / 2;
-    let top = vals.iter().copied().max().unwrap_or(0) as usize;
-    let mut hist = vec![0u32; top + 1];
-    for &v in &vals {
-        hist[v as usize] += 1;
+    if !T::NARROW {
+        let top = vals.iter().copied().max().unwrap_or(0) as usize;
+        hist = vec![0u32; top + 1];
+        for &v in &vals {
+            hist[v as usize] += 1;
+        }
     }
+    let mid = n / 2;
     let mut seen = 0usize;
-    let mut m = top;
+    let mut m = hist.len().saturating_sub(1);
     for (v, &c) in hist.iter().enumerate() {
         seen += c as usize;
         if seen > mid {
@@ -377,10 +394,91 @@ fn edge_map_u8_body(px: &[u8], w: usize, h: usize, thr_raw: f64) -> EdgeMap {
     EdgeMap { edges, row_start }
 }
 
+/// The 8-bit edge map with AVX2 intrinsics: 16 pixels at a time, the Sobel
+/// components in 16-bit lanes, the squared magnitude of each pixel by one
+/// multiply-add of its interleaved (gx, gy) pair, compared with the threshold
+/// and packed to a bit mask. Only chunks with an edge store their components.
+/// The same integers as [`edge_map_typed`], so the same edges.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn edge_map_u8_avx2(px: &[u8], w: usize, h: usize, thr_raw: f64) -> EdgeMap {
-    edge_map_u8_body(px, w, h, thr_raw)
+    use std::arch::x86_64::*;
+    let thr2 = (thr_raw * thr_raw).min(i32::MAX as f64) as i32;
+    let mut edges = Vec::with_capacity(w * h / 32);
+    let mut row_start = vec![0usize; h + 1];
+    let tv = _mm256_set1_epi32(thr2);
+    let mut gxs = [0i16; 16];
+    let mut gys = [0i16; 16];
+    for r in 0..h {
+        row_start[r] = edges.len();
+        if r == 0 || r + 1 >= h || w < 3 {
+            continue;
+        }
+        let (up, mid, dn) = (
+            &px[(r - 1) * w..r * w],
+            &px[r * w..(r + 1) * w],
+            &px[(r + 1) * w..(r + 2) * w],
+        );
+        let ld = |row: &[u8], c: usize| -> __m256i {
+            debug_assert!(c + 16 <= row.len());
+            // SAFETY: c + 16 <= row.len(), checked by the loop bound below
+            unsafe { _mm256_cvtepu8_epi16(_mm_loadu_si128(row.as_ptr().add(c) as *const __m128i)) }
+        };
+        let mut c0 = 1usize;
+        // columns c0..c0+16 are interior and the loads reach column c0 + 16
+        while c0 + 16 < w {
+            let (u0, u1, u2) = (ld(up, c0 - 1), ld(up, c0), ld(up, c0 + 1));
+            let (m0, m2) = (ld(mid, c0 - 1), ld(mid, c0 + 1));
+            let (d0, d1, d2) = (ld(dn, c0 - 1), ld(dn, c0), ld(dn, c0 + 1));
+            let right = _mm256_add_epi16(_mm256_add_epi16(u2, d2), _mm256_add_epi16(m2, m2));
+            let left = _mm256_add_epi16(_mm256_add_epi16(u0, d0), _mm256_add_epi16(m0, m0));
+            let gx = _mm256_sub_epi16(right, left);
+            let down = _mm256_add_epi16(_mm256_add_epi16(d0, d2), _mm256_add_epi16(d1, d1));
+            let upper = _mm256_add_epi16(_mm256_add_epi16(u0, u2), _mm256_add_epi16(u1, u1));
+            let gy = _mm256_sub_epi16(down, upper);
+            let lo = _mm256_unpacklo_epi16(gx, gy);
+            let hi = _mm256_unpackhi_epi16(gx, gy);
+            let clo = _mm256_cmpgt_epi32(_mm256_madd_epi16(lo, lo), tv);
+            let chi = _mm256_cmpgt_epi32(_mm256_madd_epi16(hi, hi), tv);
+            // unpack and pack both work within 128-bit halves: pixel order again
+            let m16 = _mm256_packs_epi32(clo, chi);
+            let mut mask = _mm256_movemask_epi8(m16) as u32;
+            if mask != 0 {
+                _mm256_storeu_si256(gxs.as_mut_ptr() as *mut __m256i, gx);
+                _mm256_storeu_si256(gys.as_mut_ptr() as *mut __m256i, gy);
+                while mask != 0 {
+                    // two mask bits per pixel
+                    let k = (mask.trailing_zeros() / 2) as usize;
+                    mask &= !(3u32 << (2 * k));
+                    edges.push(Edge {
+                        x: (c0 + k) as u32,
+                        y: r as u32,
+                        gx: gxs[k] as i32,
+                        gy: gys[k] as i32,
+                    });
+                }
+            }
+            c0 += 16;
+        }
+        // the last columns one at a time
+        for c in c0..w - 1 {
+            let i = |v: u8| v as i32;
+            let x = (i(up[c + 1]) + 2 * i(mid[c + 1]) + i(dn[c + 1]))
+                - (i(up[c - 1]) + 2 * i(mid[c - 1]) + i(dn[c - 1]));
+            let y = (i(dn[c - 1]) + 2 * i(dn[c]) + i(dn[c + 1]))
+                - (i(up[c - 1]) + 2 * i(up[c]) + i(up[c + 1]));
+            if x * x + y * y > thr2 {
+                edges.push(Edge {
+                    x: c as u32,
+                    y: r as u32,
+                    gx: x,
+                    gy: y,
+                });
+            }
+        }
+    }
+    row_start[h] = edges.len();
+    EdgeMap { edges, row_start }
 }
 
 /// Whether the CPU has AVX2 (the vectorised loops are compiled twice, with
@@ -442,8 +540,18 @@ fn vote_radii(opts: &HoughOptions) -> Vec<f32> {
 }
 
 /// Accumulates the votes of `edges` for one polarity (sign -1: dark discs,
-/// step against the gradient).
-fn vote(edges: &[Edge], w: usize, h: usize, radii: &[f32], sign: f32, acc: &mut [u16]) {
+/// step against the gradient), and lists in `seeds` every cell whose count
+/// reaches `cell_min` (each once: the count passes that value once).
+fn vote(
+    edges: &[Edge],
+    w: usize,
+    h: usize,
+    radii: &[f32],
+    sign: f32,
+    acc: &mut [u16],
+    cell_min: u16,
+    seeds: &mut Vec<u32>,
+) {
     let (wf, hf) = (w as f32, h as f32);
     for e in edges {
         let (gx, gy) = (e.gx as f32, e.gy as f32);
@@ -458,7 +566,11 @@ fn vote(edges: &[Edge], w: usize, h: usize, radii: &[f32], sign: f32, acc: &mut 
             let vy = y + r * ny + 0.5;
             if vx >= 0.0 && vy >= 0.0 && vx < wf && vy < hf {
                 let i = vy as usize * w + vx as usize;
-                acc[i] = acc[i].saturating_add(1);
+                let v = acc[i].saturating_add(1);
+                acc[i] = v;
+                if v == cell_min {
+                    seeds.push(i as u32);
+                }
             }
         }
     }
@@ -483,57 +595,42 @@ fn sum3(acc: &[u16], w: usize, h: usize, c: usize, r: usize) -> u32 {
     s
 }
 
-/// Candidates (cells whose 3x3 sum reaches `min_votes`), strongest first,
-/// thinned by non-maximum suppression.
-fn find_peaks(
-    acc: &[u16],
-    w: usize,
-    h: usize,
-    min_votes: u32,
-    min_dist: f64,
-    polarity: Polarity,
-) -> Vec<Peak> {
-    let mut seen = vec![false; w * h];
-    find_peaks_with(acc, w, h, min_votes, min_dist, polarity, &mut seen)
+/// The smallest count a cell next to a candidate must hold: a cell whose
+/// 3x3 sum reaches `min_votes` has a neighbour (or itself) holding at least
+/// `min_votes / 9`.
+fn seed_votes(min_votes: u32) -> u16 {
+    (min_votes / 9).clamp(1, u16::MAX as u32) as u16
 }
 
-/// [`find_peaks`] with a caller's `seen` map (`w * h` falses on entry; left
-/// all false again on return).
-fn find_peaks_with(
+/// Candidates (cells whose 3x3 sum reaches `min_votes`), strongest first,
+/// thinned by non-maximum suppression. `seeds` lists the cells holding at
+/// least [`seed_votes`] (any order): only their neighbourhoods can hold a
+/// candidate, so only they are visited (exact, and cheap because votes are
+/// concentrated). `seen` is a caller's map of `w * h` falses, left all false.
+#[allow(clippy::too_many_arguments)]
+fn find_peaks_seeded(
     acc: &[u16],
     w: usize,
     h: usize,
+    seeds: &[u32],
     min_votes: u32,
     min_dist: f64,
     polarity: Polarity,
     seen: &mut [bool],
 ) -> Vec<Peak> {
-    // A cell whose 3x3 sum reaches min_votes has a neighbour holding at least
-    // min_votes / 9: visit only the neighbourhoods of such cells (exact, and
-    // cheap because votes are concentrated).
-    let cell_min = (min_votes / 9).max(1) as u16;
     let mut touched: Vec<usize> = Vec::new();
     let mut cands: Vec<(u32, usize)> = Vec::new();
-    for (r, row) in acc.chunks(w).enumerate() {
-        for (c0, chunk) in row.chunks(16).enumerate() {
-            if chunk_max(chunk) < cell_min {
-                continue;
-            }
-            for (k, &v) in chunk.iter().enumerate() {
-                if v >= cell_min {
-                    let c = c0 * 16 + k;
-                    for rr in r.saturating_sub(1)..=(r + 1).min(h - 1) {
-                        for cc in c.saturating_sub(1)..=(c + 1).min(w - 1) {
-                            let i = rr * w + cc;
-                            if !seen[i] {
-                                seen[i] = true;
-                                touched.push(i);
-                                let s = sum3(acc, w, h, cc, rr);
-                                if s >= min_votes {
-                                    cands.push((s, i));
-                                }
-                            }
-                        }
+    for &i in seeds {
+        let (r, c) = (i as usize / w, i as usize % w);
+        for rr in r.saturating_sub(1)..=(r + 1).min(h - 1) {
+            for cc in c.saturating_sub(1)..=(c + 1).min(w - 1) {
+                let i = rr * w + cc;
+                if !seen[i] {
+                    seen[i] = true;
+                    touched.push(i);
+                    let s = sum3(acc, w, h, cc, rr);
+                    if s >= min_votes {
+                        cands.push((s, i));
                     }
                 }
             }
@@ -543,15 +640,9 @@ fn find_peaks_with(
         seen[i] = false;
     }
     // strongest first; ties by raster index so the order is deterministic
+    // (and independent of the order of the seeds)
     cands.sort_unstable_by(|a, b| b.0.cmp(&a.0).then(a.1.cmp(&b.1)));
     nms(cands, w, min_dist, polarity)
-}
-
-/// Largest count of a chunk (a max-fold vectorises; `all` with its early
-/// exit does not).
-#[inline(always)]
-fn chunk_max(chunk: &[u16]) -> u16 {
-    chunk.iter().fold(0u16, |a, &v| a.max(v))
 }
 
 /// Greedy non-maximum suppression of candidates sorted strongest first;
@@ -655,10 +746,106 @@ pub(crate) fn coarse_circles(
     frame: &GrayFrame,
     opts: &HoughOptions,
 ) -> Result<(Vec<Detection>, EdgeMap)> {
+    coarse_circles_timed(frame, opts, &mut StageClock::off())
+}
+
+/// Time per stage of the detector (for [`detect_stage_times`]): the calling
+/// thread's CPU time where the system gives it (Linux), which a loaded
+/// machine inflates less than the wall clock, else wall-clock time. `off()`
+/// reads no clock.
+pub(crate) struct StageClock {
+    last: Option<f64>,
+    pub stages: Vec<(&'static str, f64)>,
+}
+
+/// Seconds of CPU time of the calling thread (Linux), else of wall clock
+/// since the first call.
+fn stage_now_s() -> f64 {
+    #[cfg(target_os = "linux")]
+    {
+        #[repr(C)]
+        struct Timespec {
+            tv_sec: i64,
+            tv_nsec: i64,
+        }
+        extern "C" {
+            fn clock_gettime(clk: i32, ts: *mut Timespec) -> i32;
+        }
+        const CLOCK_THREAD_CPUTIME_ID: i32 = 3;
+        let mut ts = Timespec {
+            tv_sec: 0,
+            tv_nsec: 0,
+        };
+        // SAFETY: clock_gettime writes one timespec through a valid pointer
+        if unsafe { clock_gettime(CLOCK_THREAD_CPUTIME_ID, &mut ts) } == 0 {
+            return ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9;
+        }
+    }
+    static START: std::sync::OnceLock<std::time::Instant> = std::sync::OnceLock::new();
+    START
+        .get_or_init(std::time::Instant::now)
+        .elapsed()
+        .as_secs_f64()
+}
+
+impl StageClock {
+    pub(crate) fn off() -> Self {
+        StageClock {
+            last: None,
+            stages: Vec::new(),
+        }
+    }
+    fn on() -> Self {
+        StageClock {
+            last: Some(stage_now_s()),
+            stages: Vec::new(),
+        }
+    }
+    /// Charges the time since the last mark to `stage`.
+    #[inline]
+    pub(crate) fn mark(&mut self, stage: &'static str) {
+        if let Some(t) = self.last {
+            let now = stage_now_s();
+            match self.stages.iter_mut().find(|s| s.0 == stage) {
+                Some(s) => s.1 += now - t,
+                None => self.stages.push((stage, now - t)),
+            }
+            self.last = Some(now);
+        }
+    }
+}
+
+/// The stages of one [`detect_circles`] call and the seconds each took (the
+/// thread's CPU time on Linux, else wall clock; in the order first reached),
+/// for the speed benchmarks.
+pub fn detect_stage_times(
+    frame: &GrayFrame,
+    opts: &HoughOptions,
+) -> Result<Vec<(&'static str, f64)>> {
+    let mut clock = StageClock::on();
+    let (coarse, _em) = coarse_circles_timed(frame, opts, &mut clock)?;
+    if opts.refine {
+        let found = super::refine::refine_all_timed(frame, &coarse, opts, &mut clock);
+        let _ = dedup(
+            found,
+            opts.min_distance_px.unwrap_or(0.75 * opts.radius_min_px),
+        );
+        clock.mark("dedup");
+    }
+    Ok(clock.stages)
+}
+
+fn coarse_circles_timed(
+    frame: &GrayFrame,
+    opts: &HoughOptions,
+    clock: &mut StageClock,
+) -> Result<(Vec<Detection>, EdgeMap)> {
     let (w, h) = (frame.width, frame.height);
     opts.validate(w, h)?;
     let thr = raw_threshold(frame, opts);
+    clock.mark("noise threshold");
     let em = edge_map(frame, thr);
+    clock.mark("gradient+edges");
     let radii = vote_radii(opts);
     let polarities: &[Polarity] = match opts.polarity {
         Some(Polarity::Dark) => &[Polarity::Dark],
@@ -670,6 +857,8 @@ pub(crate) fn coarse_circles(
         .ceil()
         .max(3.0) as u32;
     let min_dist = opts.min_distance_px.unwrap_or(0.75 * rmin);
+    let cell_min = seed_votes(min_votes);
+    let mut seeds: Vec<u32> = Vec::new();
     let mut out = Vec::new();
     // the vote map and the peak finder's `seen` map are reused across the
     // frames a thread measures (allocating them afresh costs page faults)
@@ -686,13 +875,19 @@ pub(crate) fn coarse_circles(
         seen.clear();
         seen.resize(w * h, false);
     }
+    clock.mark("clear maps");
     for (k, &pol) in polarities.iter().enumerate() {
         if k > 0 {
             acc.iter_mut().for_each(|v| *v = 0);
+            clock.mark("clear maps");
         }
         let sign = if pol == Polarity::Dark { -1.0 } else { 1.0 };
-        vote(&em.edges, w, h, &radii, sign, acc);
-        for p in find_peaks_with(acc, w, h, min_votes, min_dist, pol, seen) {
+        seeds.clear();
+        vote(&em.edges, w, h, &radii, sign, acc, cell_min, &mut seeds);
+        clock.mark("vote");
+        let peaks = find_peaks_seeded(acc, w, h, &seeds, min_votes, min_dist, pol, seen);
+        clock.mark("peaks");
+        for p in peaks {
             let (cx, cy) = vote_centroid(acc, w, h, &p, (0.35 * rmin).max(2.0));
             let r = if radii.len() == 1 {
                 rmin
@@ -708,6 +903,7 @@ pub(crate) fn coarse_circles(
             });
         }
     }
+    clock.mark("centroid+radius");
     MAPS.with(|m| m.replace(maps));
     if polarities.len() == 2 {
         out = drop_opposite_overlaps(out);
@@ -1196,12 +1392,24 @@ pub fn fast_accumulator(
     } else {
         1.0
     };
-    vote(&em.edges, w, h, &vote_radii(opts), sign, &mut acc);
     let min_votes = (opts.min_votes_fraction * 2.0 * std::f64::consts::PI * opts.radius_min_px)
         .ceil()
         .max(3.0) as u32;
+    let mut seeds = Vec::new();
+    let radii = vote_radii(opts);
+    vote(
+        &em.edges,
+        w,
+        h,
+        &radii,
+        sign,
+        &mut acc,
+        seed_votes(min_votes),
+        &mut seeds,
+    );
     let md = opts.min_distance_px.unwrap_or(0.75 * opts.radius_min_px);
-    let peaks = find_peaks(&acc, w, h, min_votes, md, polarity)
+    let mut seen = vec![false; w * h];
+    let peaks = find_peaks_seeded(&acc, w, h, &seeds, min_votes, md, polarity, &mut seen)
         .into_iter()
         .map(|p| (p.x, p.y, p.votes))
         .collect();

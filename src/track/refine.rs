@@ -13,7 +13,12 @@
 //! * with every pixel's terms computed branch-free (flat and ramp pixels
 //!   alike, out-of-band pixels get weight 0);
 //! * gathering each row's span of the annulus at once (its ends found
-//!   exactly), testing the masks only on rows they reach;
+//!   exactly), testing the masks only on rows they reach, and only the
+//!   levels for the medians that start a fit;
+//! * ordering the gathered pixels by their distance from the rim they were
+//!   gathered around, so that each iteration visits only the prefix that
+//!   can lie in the current band (the band plus how far centre and radius
+//!   have moved since): the pixels skipped would get weight 0;
 //! * finding each candidate's neighbours in a grid of buckets instead of
 //!   scanning every other candidate, and reusing buffers across discs.
 //!
@@ -23,7 +28,7 @@
 //! about 0.008 px on clean frames).
 
 use super::hough::CellMap;
-use super::hough::{dist2, has_avx2, median_of, solve6, Detection, HoughOptions};
+use super::hough::{dist2, has_avx2, median_of, solve6, Detection, HoughOptions, StageClock};
 use crate::render::frames::{GrayFrame, Pixels, Polarity};
 
 /// Pixels per lane group of the vectorised loops.
@@ -45,7 +50,19 @@ struct Scratch {
     /// reaching the current row.
     neigh: Vec<(f64, f64, f64)>,
     row_neigh: Vec<(f64, f64, f64)>,
+    /// Ring-distance sort: each pixel's bin, the end of each bin in the
+    /// sorted order, and the sort's second buffers.
+    bins: Vec<u8>,
+    ring_end: [usize; RING_BINS],
+    tx: Vec<f32>,
+    ty: Vec<f32>,
+    tv: Vec<f32>,
 }
+
+/// Width of the ring-distance bins of [`Scratch::sort_by_ring`] (px).
+const RING_BIN_PX: f64 = 0.25;
+/// Ring-distance bins: the last one holds everything farther.
+const RING_BINS: usize = 32;
 
 impl Scratch {
     fn pad(&mut self) {
@@ -54,6 +71,53 @@ impl Scratch {
             self.ys.push(FAR);
             self.vs.push(0.0);
         }
+    }
+
+    /// Orders the gathered pixels by their distance t = |rho - r| from the
+    /// circle of radius `r` around the gathering point, in bins of
+    /// [`RING_BIN_PX`] (a stable counting sort), and pads them.
+    fn sort_by_ring(&mut self, r: f64) {
+        let n = self.xs.len();
+        let bin = |x: f32, y: f32| -> usize {
+            let t = (((x as f64).powi(2) + (y as f64).powi(2)).sqrt() - r).abs();
+            ((t / RING_BIN_PX) as usize).min(RING_BINS - 1)
+        };
+        let mut count = [0usize; RING_BINS];
+        self.bins.clear();
+        for k in 0..n {
+            let b = bin(self.xs[k], self.ys[k]);
+            self.bins.push(b as u8);
+            count[b] += 1;
+        }
+        let mut start = [0usize; RING_BINS];
+        let mut acc = 0;
+        for b in 0..RING_BINS {
+            start[b] = acc;
+            acc += count[b];
+            self.ring_end[b] = acc;
+        }
+        self.tx.resize(n, 0.0);
+        self.ty.resize(n, 0.0);
+        self.tv.resize(n, 0.0);
+        for k in 0..n {
+            let b = self.bins[k] as usize;
+            let j = start[b];
+            start[b] += 1;
+            self.tx[j] = self.xs[k];
+            self.ty[j] = self.ys[k];
+            self.tv[j] = self.vs[k];
+        }
+        std::mem::swap(&mut self.xs, &mut self.tx);
+        std::mem::swap(&mut self.ys, &mut self.ty);
+        std::mem::swap(&mut self.vs, &mut self.tv);
+        self.pad();
+    }
+
+    /// Length, rounded up to whole lane groups, of the sorted prefix that
+    /// holds every pixel with ring distance at most `reach` px.
+    fn prefix_within(&self, reach: f64) -> usize {
+        let b = ((reach / RING_BIN_PX) as usize).min(RING_BINS - 1);
+        self.ring_end[b].div_ceil(LANES) * LANES
     }
 }
 
@@ -104,6 +168,16 @@ pub(crate) fn refine_all(
     coarse: &[Detection],
     opts: &HoughOptions,
 ) -> Vec<Detection> {
+    refine_all_timed(frame, coarse, opts, &mut StageClock::off())
+}
+
+/// [`refine_all`], charging its two passes to `clock`.
+pub(crate) fn refine_all_timed(
+    frame: &GrayFrame,
+    coarse: &[Detection],
+    opts: &HoughOptions,
+    clock: &mut StageClock,
+) -> Vec<Detection> {
     let near = |a: &Detection, b: &Detection| dist2(a, b) < (a.r_px + b.r_px + 6.0).powi(2);
     let stronger = |a: &Detection, b: &Detection, i: usize, j: usize| {
         a.score > b.score || (a.score == b.score && j < i)
@@ -137,6 +211,7 @@ pub(crate) fn refine_all(
             pass1.push((f, alone));
         }
     }
+    clock.mark("refine pass 1");
     let dets: Vec<Detection> = pass1.iter().map(|p| p.0).collect();
     let kept = super::hough::dedup_indices(
         &dets,
@@ -162,6 +237,7 @@ pub(crate) fn refine_all(
         }
         out.push(refine_disc(frame, d, &neigh, opts, &mut sc).unwrap_or(*d));
     }
+    clock.mark("refine pass 2");
     out
 }
 
@@ -212,14 +288,31 @@ fn gather(
     sc: &mut Scratch,
 ) {
     match &frame.pixels {
-        Pixels::U8(p) => gather_typed(p, frame, cx, cy, lo, hi, neigh, sc),
-        Pixels::U16(p) => gather_typed(p, frame, cx, cy, lo, hi, neigh, sc),
+        Pixels::U8(p) => gather_typed::<_, false>(p, frame, cx, cy, lo, hi, neigh, sc),
+        Pixels::U16(p) => gather_typed::<_, false>(p, frame, cx, cy, lo, hi, neigh, sc),
+    }
+}
+
+/// [`gather`] of the levels only (`sc.vs`; `sc.xs`, `sc.ys` left empty), for
+/// the medians that start a fit.
+fn gather_levels(
+    frame: &GrayFrame,
+    cx: f64,
+    cy: f64,
+    lo: f64,
+    hi: f64,
+    neigh: &[(f64, f64, f64)],
+    sc: &mut Scratch,
+) {
+    match &frame.pixels {
+        Pixels::U8(p) => gather_typed::<_, true>(p, frame, cx, cy, lo, hi, neigh, sc),
+        Pixels::U16(p) => gather_typed::<_, true>(p, frame, cx, cy, lo, hi, neigh, sc),
     }
 }
 
 #[allow(clippy::too_many_arguments)]
 #[inline]
-fn gather_typed<T: Copy + Into<f32>>(
+fn gather_typed<T: Copy + Into<f32>, const LEVELS_ONLY: bool>(
     pix: &[T],
     frame: &GrayFrame,
     cx: f64,
@@ -329,14 +422,18 @@ fn gather_typed<T: Copy + Into<f32>>(
                 continue;
             }
             if row_neigh.is_empty() {
-                xs.extend((s0..=s1).map(|c| (c as f64 - cx) as f32));
-                ys.extend(std::iter::repeat_n(dy as f32, (s1 - s0 + 1) as usize));
+                if !LEVELS_ONLY {
+                    xs.extend((s0..=s1).map(|c| (c as f64 - cx) as f32));
+                    ys.extend(std::iter::repeat_n(dy as f32, (s1 - s0 + 1) as usize));
+                }
                 vs.extend(row[s0 as usize..=s1 as usize].iter().map(|&v| v.into()));
             } else {
                 for c in s0..=s1 {
                     if !masked(c as f64, rr as f64, row_neigh) {
-                        xs.push((c as f64 - cx) as f32);
-                        ys.push(dy as f32);
+                        if !LEVELS_ONLY {
+                            xs.push((c as f64 - cx) as f32);
+                            ys.push(dy as f32);
+                        }
                         vs.push(row[c as usize].into());
                     }
                 }
@@ -453,25 +550,30 @@ unsafe fn normal_avx2(xs: &[f32], ys: &[f32], vs: &[f32], m: &Model, kh: f32) ->
     normal_body(xs, ys, vs, m, kh)
 }
 
-fn residuals(sc: &mut Scratch, m: &Model, avx2: bool) -> usize {
-    sc.keys.resize(sc.xs.len(), 0);
+/// [`residuals_body`] over the first `n` gathered pixels (`n` a multiple of
+/// [`LANES`]).
+fn residuals(sc: &mut Scratch, n: usize, m: &Model, avx2: bool) -> usize {
+    sc.keys.resize(n, 0);
+    let (xs, ys, vs) = (&sc.xs[..n], &sc.ys[..n], &sc.vs[..n]);
     #[cfg(target_arch = "x86_64")]
     if avx2 {
         // SAFETY: the CPU has AVX2 (checked by the caller via has_avx2)
-        return unsafe { residuals_avx2(&sc.xs, &sc.ys, &sc.vs, m, &mut sc.keys) };
+        return unsafe { residuals_avx2(xs, ys, vs, m, &mut sc.keys) };
     }
     let _ = avx2;
-    residuals_body(&sc.xs, &sc.ys, &sc.vs, m, &mut sc.keys)
+    residuals_body(xs, ys, vs, m, &mut sc.keys)
 }
 
-fn normal(sc: &Scratch, m: &Model, kh: f32, avx2: bool) -> [f64; 28] {
+/// [`normal_body`] over the first `n` gathered pixels.
+fn normal(sc: &Scratch, n: usize, m: &Model, kh: f32, avx2: bool) -> [f64; 28] {
+    let (xs, ys, vs) = (&sc.xs[..n], &sc.ys[..n], &sc.vs[..n]);
     #[cfg(target_arch = "x86_64")]
     if avx2 {
         // SAFETY: the CPU has AVX2 (checked by the caller via has_avx2)
-        return unsafe { normal_avx2(&sc.xs, &sc.ys, &sc.vs, m, kh) };
+        return unsafe { normal_avx2(xs, ys, vs, m, kh) };
     }
     let _ = avx2;
-    normal_body(&sc.xs, &sc.ys, &sc.vs, m, kh)
+    normal_body(xs, ys, vs, m, kh)
 }
 
 /// The reference's `refine_disc`, in single precision (see the module docs).
@@ -491,9 +593,9 @@ fn refine_disc(
     };
     let eight = matches!(frame.pixels, Pixels::U8(_));
     // initial levels: medians outside and inside the rim
-    gather(frame, cx, cy, r + 1.5, r + 3.0, neigh, sc);
+    gather_levels(frame, cx, cy, r + 1.5, r + 3.0, neigh, sc);
     let mut bg = level_median(&sc.vs, &mut sc.vals, eight)?;
-    gather(frame, cx, cy, 0.0, (r - 1.5).max(0.8), neigh, sc);
+    gather_levels(frame, cx, cy, 0.0, (r - 1.5).max(0.8), neigh, sc);
     let inner = level_median(&sc.vs, &mut sc.vals, eight)?;
     let mut amp = inner - bg;
     if amp * sign <= 0.0 {
@@ -521,10 +623,16 @@ fn refine_disc(
                 neigh,
                 sc,
             );
-            sc.pad();
+            sc.sort_by_ring(r);
             at = Some((cx, cy, r));
         }
-        let (g0, g1, _) = at?;
+        let (g0, g1, g2) = at?;
+        // a pixel at ring distance t = |rho - r| from the gathered circle is
+        // at least t - |centre shift| - |radius change| from the current one:
+        // the pixels (sorted by t) beyond band + shift + change carry weight
+        // 0 and are skipped (a small allowance covers f32 rounding)
+        let reach = band + ((cx - g0).powi(2) + (cy - g1).powi(2)).sqrt() + (r - g2).abs() + 0.01;
+        let n = sc.prefix_within(reach);
         let m = Model {
             ox: (cx - g0) as f32,
             oy: (cy - g1) as f32,
@@ -537,15 +645,18 @@ fn refine_disc(
         if iter < 3 {
             // Huber scale (robust residual sigma), settled after the first
             // iterations: the value of rank count/2 of |residual|
-            let count = residuals(sc, &m, avx2);
+            let count = residuals(sc, n, &m, avx2);
             if count < 12 {
                 return None;
             }
+            // the band pixels' keys only (the others are +inf and rank last)
+            let inf = f32::INFINITY.to_bits();
+            sc.keys.retain(|&k| k != inf);
             let mid = count / 2;
             let med = f32::from_bits(*sc.keys.select_nth_unstable(mid).1) as f64;
             scale = (1.4826 * med).max(1e-6 * frame.max_level());
         }
-        let s = normal(sc, &m, (2.0 * scale) as f32, avx2);
+        let s = normal(sc, n, &m, (2.0 * scale) as f32, avx2);
         if s[27] < 12.0 {
             return None;
         }
