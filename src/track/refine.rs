@@ -78,16 +78,18 @@ impl Scratch {
     /// [`RING_BIN_PX`] (a stable counting sort), and pads them.
     fn sort_by_ring(&mut self, r: f64) {
         let n = self.xs.len();
-        let bin = |x: f32, y: f32| -> usize {
-            let t = (((x as f64).powi(2) + (y as f64).powi(2)).sqrt() - r).abs();
-            ((t / RING_BIN_PX) as usize).min(RING_BINS - 1)
-        };
-        let mut count = [0usize; RING_BINS];
+        // f32 bins (a branch-free loop that vectorises); their rounding, about
+        // 1e-6 px, is covered by the allowance of the prefix bound
+        let (rf, inv_bin) = (r as f32, (1.0 / RING_BIN_PX) as f32);
+        let top = (RING_BINS - 1) as f32;
         self.bins.clear();
-        for k in 0..n {
-            let b = bin(self.xs[k], self.ys[k]);
-            self.bins.push(b as u8);
-            count[b] += 1;
+        self.bins.extend(self.xs.iter().zip(&self.ys).map(|(&x, &y)| {
+            let t = ((x * x + y * y).sqrt() - rf).abs();
+            (t * inv_bin).min(top) as u8
+        }));
+        let mut count = [0usize; RING_BINS];
+        for &b in &self.bins {
+            count[b as usize] += 1;
         }
         let mut start = [0usize; RING_BINS];
         let mut acc = 0;
@@ -497,6 +499,28 @@ fn residuals_body(xs: &[f32], ys: &[f32], vs: &[f32], m: &Model, keys: &mut [u32
     cnt.iter().sum::<u32>() as usize
 }
 
+/// The value of rank `k` (0-based) among `keys`, the bit patterns of
+/// non-negative f32 values (so ordered as the values are), exactly: a count
+/// over the top 10 value bits finds the bucket that holds rank `k`, and a
+/// selection among that bucket's few keys the value. `keys` is consumed.
+fn select_rank(keys: &mut Vec<u32>, k: usize) -> u32 {
+    const SHIFT: u32 = 21; // non-negative f32 bits are below 2^31
+    let mut hist = [0u32; 1 << (31 - SHIFT)];
+    for &v in keys.iter() {
+        hist[(v >> SHIFT) as usize] += 1;
+    }
+    let (mut below, mut bucket) = (0usize, 0u32);
+    for (b, &c) in hist.iter().enumerate() {
+        if below + c as usize > k {
+            bucket = b as u32;
+            break;
+        }
+        below += c as usize;
+    }
+    keys.retain(|&v| v >> SHIFT == bucket);
+    *keys.select_nth_unstable(k - below).1
+}
+
 /// Normal equations of the Huber-weighted Gauss-Newton step: the 21 upper
 /// entries of J^T W J row by row, then J^T W r, then the band pixel count.
 /// Jacobian row of a pixel: `[g nx, g ny, g, 1, e, -g u]` with
@@ -649,11 +673,7 @@ fn refine_disc(
             if count < 12 {
                 return None;
             }
-            // the band pixels' keys only (the others are +inf and rank last)
-            let inf = f32::INFINITY.to_bits();
-            sc.keys.retain(|&k| k != inf);
-            let mid = count / 2;
-            let med = f32::from_bits(*sc.keys.select_nth_unstable(mid).1) as f64;
+            let med = f32::from_bits(select_rank(&mut sc.keys, count / 2)) as f64;
             scale = (1.4826 * med).max(1e-6 * frame.max_level());
         }
         let s = normal(sc, n, &m, (2.0 * scale) as f32, avx2);
@@ -742,6 +762,36 @@ mod tests {
             height: w,
             discs: v,
             outline: None,
+        }
+    }
+
+    /// The bucketed rank selection equals sorting, on random, tied,
+    /// clustered and infinite values.
+    #[test]
+    fn select_rank_equals_sorting() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        for n in [1usize, 2, 7, 100, 1000] {
+            for kind in 0..3 {
+                let vals: Vec<f32> = (0..n)
+                    .map(|_| match kind {
+                        0 => rng.random_range(0.0..300.0f32),
+                        1 => rng.random_range(0..4) as f32 * 0.5,
+                        _ => {
+                            if rng.random_bool(0.3) {
+                                f32::INFINITY
+                            } else {
+                                1.0 + rng.random_range(0.0..1e-3f32)
+                            }
+                        }
+                    })
+                    .collect();
+                let mut sorted: Vec<u32> = vals.iter().map(|v| v.to_bits()).collect();
+                sorted.sort_unstable();
+                for k in [0, n / 2, n - 1] {
+                    let mut keys: Vec<u32> = vals.iter().map(|v| v.to_bits()).collect();
+                    assert_eq!(select_rank(&mut keys, k), sorted[k], "n {n} kind {kind} k {k}");
+                }
+            }
         }
     }
 
