@@ -542,6 +542,7 @@ fn vote_radii(opts: &HoughOptions) -> Vec<f32> {
 /// Accumulates the votes of `edges` for one polarity (sign -1: dark discs,
 /// step against the gradient), and lists in `seeds` every cell whose count
 /// reaches `cell_min` (each once: the count passes that value once).
+#[allow(clippy::too_many_arguments)]
 fn vote(
     edges: &[Edge],
     w: usize,

@@ -83,28 +83,28 @@ impl Scratch {
         let (rf, inv_bin) = (r as f32, (1.0 / RING_BIN_PX) as f32);
         let top = (RING_BINS - 1) as f32;
         self.bins.clear();
-        self.bins.extend(self.xs.iter().zip(&self.ys).map(|(&x, &y)| {
-            let t = ((x * x + y * y).sqrt() - rf).abs();
-            (t * inv_bin).min(top) as u8
-        }));
+        self.bins
+            .extend(self.xs.iter().zip(&self.ys).map(|(&x, &y)| {
+                let t = ((x * x + y * y).sqrt() - rf).abs();
+                (t * inv_bin).min(top) as u8
+            }));
         let mut count = [0usize; RING_BINS];
         for &b in &self.bins {
             count[b as usize] += 1;
         }
         let mut start = [0usize; RING_BINS];
         let mut acc = 0;
-        for b in 0..RING_BINS {
-            start[b] = acc;
-            acc += count[b];
-            self.ring_end[b] = acc;
+        for ((s, e), &c) in start.iter_mut().zip(&mut self.ring_end).zip(&count) {
+            *s = acc;
+            acc += c;
+            *e = acc;
         }
         self.tx.resize(n, 0.0);
         self.ty.resize(n, 0.0);
         self.tv.resize(n, 0.0);
-        for k in 0..n {
-            let b = self.bins[k] as usize;
-            let j = start[b];
-            start[b] += 1;
+        for (k, &b) in self.bins.iter().enumerate() {
+            let j = start[b as usize];
+            start[b as usize] += 1;
             self.tx[j] = self.xs[k];
             self.ty[j] = self.ys[k];
             self.tv[j] = self.vs[k];
@@ -789,7 +789,11 @@ mod tests {
                 sorted.sort_unstable();
                 for k in [0, n / 2, n - 1] {
                     let mut keys: Vec<u32> = vals.iter().map(|v| v.to_bits()).collect();
-                    assert_eq!(select_rank(&mut keys, k), sorted[k], "n {n} kind {kind} k {k}");
+                    assert_eq!(
+                        select_rank(&mut keys, k),
+                        sorted[k],
+                        "n {n} kind {kind} k {k}"
+                    );
                 }
             }
         }
