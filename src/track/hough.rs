@@ -598,9 +598,9 @@ fn sum3(acc: &[u16], w: usize, h: usize, c: usize, r: usize) -> u32 {
 
 /// The smallest count a cell next to a candidate must hold: a cell whose
 /// 3x3 sum reaches `min_votes` has a neighbour (or itself) holding at least
-/// `min_votes / 9`.
+/// `ceil(min_votes / 9)` (nine cells of fewer sum to less).
 fn seed_votes(min_votes: u32) -> u16 {
-    (min_votes / 9).clamp(1, u16::MAX as u32) as u16
+    min_votes.div_ceil(9).clamp(1, u16::MAX as u32) as u16
 }
 
 /// Candidates (cells whose 3x3 sum reaches `min_votes`), strongest first,
