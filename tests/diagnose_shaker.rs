@@ -313,3 +313,40 @@ fn air_and_highpass_are_ambiguous_alone_and_resolved_with_an_empty_recording() {
         show(&d2)
     );
 }
+
+/// Frictional beads (rough spheres, tangential restitution beta) against a
+/// frictionless declared model: no sensor effect explains the extra loss
+/// and the larger harmonic 3, so beta is fitted on ensembles at other betas.
+#[test]
+fn planted_particle_friction_is_named_and_recovered() {
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let e = declared();
+    // beta -0.8..-0.4: steel beads between nearly smooth and half-sticking.
+    let beta = rng.random_range(-0.8..-0.4);
+    let mut t = e.clone();
+    t.restitution.tangential = beta;
+    let d = diagnose_shaker(&[record(&t, 84, "friction")], None, &e, &opts()).unwrap();
+    check(
+        &d,
+        "particle-friction",
+        "tangential_restitution",
+        beta,
+        false,
+    );
+    // The model's prediction improves: the frictionless ensemble's loss is
+    // several % below the truth, the fitted beta's within 1 %.
+    let r = &d.recordings[0];
+    let truth = r.power_truth_w.unwrap();
+    let (before, after) = (
+        (r.model_power_w.unwrap() - truth) / truth,
+        (r.extended_model_power_w.unwrap() - truth) / truth,
+    );
+    eprintln!(
+        "model power: {before:.4} -> {after:.4} relative to the truth; notes {:?}",
+        d.notes
+    );
+    assert!(
+        after.abs() < 0.01 && before.abs() > 2.0 * after.abs(),
+        "{before} -> {after}"
+    );
+}

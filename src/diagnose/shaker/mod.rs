@@ -17,7 +17,10 @@
 //!    Its coefficients are expressed in the frame of the drive's phase
 //!    (b_k conj(u)^k, u the unit phasor of the fundamental of a), giving a
 //!    mean and a 2x2 covariance per harmonic. Recordings with the same drive
-//!    share one ensemble. `--empty` recordings have no bead force.
+//!    share one ensemble. `--empty` recordings have no bead force: the
+//!    empty enclosure ([`Reference::Empty`]) or a locked granulate
+//!    ([`Reference::Locked`], Gamma < 1), whose beads N m move with the
+//!    enclosure as a rigid mass (M_decl + N m in the model below).
 //! 3. The model of a measured fundamental under the catalogue's effects:
 //!
 //!    ```text
@@ -57,12 +60,24 @@
 //! mass as its options; the force divided by the gain), less the air's share
 //! c |V_1|^2 / 2, which is real dissipation but not the damper's.
 //!
-//! # Not (yet) in the catalogue's fit
+//! # `particle-friction`
 //!
-//! `particle-friction` is not fitted (it would need ensembles over the
-//! tangential restitution); a frictional granulate shows as `unexplained`
-//! when the harmonics or the fundamental disagree with the frictionless
-//! ensemble.
+//! Friction is a property of the granular model, not of the sensors: the
+//! bead force b_k itself changes. Rough spheres (the simulator's tangential
+//! restitution beta, -1 smooth) lose tangential energy in proportion to
+//! 1 - beta^2, which a frictionless model cannot match at any e_pp (on
+//! sack2013 with a 1 kg enclosure, e_pp = 0.5, 0.75, 0.95 give a collision
+//! loss of 0.85, 1.05, 0.955 W; beta = -0.5 gives 1.12 W, and harmonic 3
+//! grows by ~60 %). beta is fitted on [-1, 0] (beyond sticking the loss
+//! falls again and beta is not identifiable): ensembles at a probe midway
+//! between the declared beta and 0, then at each new estimate (at most two
+//! more), with the bead force interpolated in beta between them
+//! ([`model::interpolate`]). The sensors are unaffected, so the corrected
+//! power is the measured one; the extended model's prediction is the
+//! ensembles' collision loss at the fitted beta
+//! (`extended_model_power_w`). By default ([`FrictionFit::Auto`]) it is
+//! fitted only when no other effect explains the data, since its ensembles
+//! cost two to three times the baseline's.
 
 mod ensemble;
 pub mod harmonics;
@@ -80,7 +95,7 @@ pub use tones::Tone;
 use crate::config::Experiment;
 use crate::error::{Error, Result};
 use crate::power::{estimate_power, PowerOptions, Signal};
-use ensemble::{simulate_ensembles, DriveKey};
+use ensemble::{simulate_ensembles, DriveKey, Ensemble};
 use harmonics::{channel_coeffs, Span};
 use model::{fit, rms_error_n, score, HarmObs, Obs, Param, Terms};
 use rustfft::num_complex::Complex64 as C;
@@ -107,6 +122,35 @@ const FITTED: &[(&str, Param)] = &[
     ("air-damping", Param::Air),
     ("force-gain", Param::Gain),
 ];
+
+/// Upper end of the fitted tangential restitution (sticking; beyond it the
+/// tangential loss 1 - beta^2 falls again and beta is not identifiable).
+const FRICTION_BETA_MAX: f64 = 0.0;
+
+/// What the `--empty` reference recordings hold.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Reference {
+    /// The empty enclosure: no bead force.
+    #[default]
+    Empty,
+    /// A locked granulate (Gamma < 1): the beads move with the enclosure
+    /// as a rigid mass N m.
+    Locked,
+}
+
+/// When `particle-friction` is fitted (each fit simulates two or three
+/// more ensembles at other tangential restitutions).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum FrictionFit {
+    /// Only when no other catalogue effect explains the data (the result
+    /// would otherwise be `unexplained`).
+    #[default]
+    Auto,
+    /// Always, alongside the other effects.
+    Always,
+    /// Never.
+    Never,
+}
 
 /// One shaker recording.
 #[derive(Debug, Clone)]
@@ -143,6 +187,10 @@ pub struct ShakerDiagnoseOptions {
     pub tone_threshold: f64,
     /// Progress bar on stderr.
     pub progress: bool,
+    /// What the `empty` reference recordings are.
+    pub reference: Reference,
+    /// When to fit `particle-friction`.
+    pub friction: FrictionFit,
 }
 
 impl Default for ShakerDiagnoseOptions {
@@ -155,6 +203,8 @@ impl Default for ShakerDiagnoseOptions {
             p_threshold: 1e-3,
             tone_threshold: 50.0,
             progress: false,
+            reference: Reference::Empty,
+            friction: FrictionFit::Auto,
         }
     }
 }
@@ -241,7 +291,7 @@ pub struct ExtendedModel {
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct RecordingResult {
     pub name: String,
-    /// An `--empty` reference recording.
+    /// An `--empty` reference recording (empty enclosure or locked granulate).
     pub empty: bool,
     pub drive_hz: f64,
     pub amplitude_m: f64,
@@ -259,6 +309,9 @@ pub struct RecordingResult {
     pub model_power_w: Option<f64>,
     /// Its spread over the members, W.
     pub model_power_std_w: Option<f64>,
+    /// The extended model's prediction (the cause's fitted tangential
+    /// restitution for `particle-friction`, else the same as the model's), W.
+    pub extended_model_power_w: Option<f64>,
 }
 
 /// What [`diagnose_shaker`] found.
@@ -343,10 +396,16 @@ pub fn diagnose_shaker(
     let k_max = opts.harmonics;
     let mut prepared = Vec::new();
     for r in recordings {
-        prepared.push(prepare(r, false, exp, k_max)?);
+        prepared.push(prepare(r, false, false, exp, k_max)?);
     }
     for r in empty.unwrap_or(&[]) {
-        prepared.push(prepare(r, true, exp, k_max)?);
+        prepared.push(prepare(
+            r,
+            true,
+            opts.reference == Reference::Locked,
+            exp,
+            k_max,
+        )?);
     }
     let _ = drive;
 
@@ -374,113 +433,55 @@ pub fn diagnose_shaker(
         }
     }
     let ens = simulate_ensembles(exp, &keys, opts.ensemble, opts.seed, k_max, opts.progress)?;
+    let beta0 = exp.restitution.tangential;
+    let mut grid: Vec<(f64, Vec<Ensemble>)> = vec![(beta0, ens)];
 
-    // Observations per span.
     let m_decl = exp
         .drive
         .as_ref()
         .map(|d| d.enclosure_mass_kg)
         .unwrap_or(0.0);
-    let obs: Vec<Vec<Obs>> = (0..3)
-        .map(|s| {
-            prepared
-                .iter()
-                .enumerate()
-                .filter(|(_, p)| s < p.spans.len())
-                .map(|(i, p)| {
-                    let e = key_of[i].map(|g| (&ens[g], &ens[g].spans[s]));
-                    Obs {
-                        rec: i,
-                        w: 2.0 * PI * p.drive_hz,
-                        m_decl,
-                        n_ens: e.map(|(en, _)| en.members).unwrap_or(0),
-                        h: (0..k_max)
-                            .map(|k| {
-                                let (b_mean, b_cov, b_noise) = match e {
-                                    Some((_, st)) => (st.mean[k], st.cov[k], st.noise[k]),
-                                    None => (C::new(0.0, 0.0), Cov2::default(), 0.0),
-                                };
-                                HarmObs {
-                                    k: k + 1,
-                                    f: p.f[s].at[k],
-                                    a: p.a[s].at[k],
-                                    b_mean,
-                                    b_cov,
-                                    // The beads' own fluctuation is in both
-                                    // noise estimates: keep the sensor's.
-                                    noise_f: (p.f[s].noise_var[k] - b_noise).max(0.0),
-                                    noise_a: p.a[s].noise_var[k],
-                                }
-                            })
-                            .collect(),
-                    }
-                })
-                .collect()
-        })
-        .collect();
-    let fund = |s: usize| -> Terms { obs[s].iter().map(|o| (o, 0)).collect() };
-    let shape: Terms = obs[0]
-        .iter()
-        .flat_map(|o| (1..o.h.len()).map(move |i| (o, i)))
-        .collect();
-    let have_halves = !obs[1].is_empty() && obs[1].len() == obs[0].len();
-    let (train, test) = if have_halves {
-        (fund(1), fund(2))
-    } else {
-        (fund(0), fund(0))
+    // A locked granulate moves with the enclosure as a rigid mass.
+    let m_rigid = match opts.reference {
+        Reference::Empty => 0.0,
+        Reference::Locked => exp.particles.mass_kg * exp.particles.n as f64,
     };
-    let whole = fund(0);
+    let setup = ObsSetup {
+        prepared: &prepared,
+        key_of: &key_of,
+        k_max,
+        m_decl,
+        m_rigid,
+    };
     let neutral = Effects::default();
-    let (chi2_0, n_data, p0) = score(&whole, &neutral);
-    let shape_p = |e: &Effects| {
-        if shape.is_empty() {
-            1.0
-        } else {
-            score(&shape, e).2
-        }
-    };
-    let ln_n = (n_data as f64).ln();
-    let baseline = Baseline {
-        chi2: chi2_0,
-        n_data,
-        p_value: p0,
-        shape_p_value: shape_p(&neutral),
-        heldout_error: rms_error_n(&test, &neutral),
-    };
-
-    let mut candidates = Vec::new();
-    let mut fits = Vec::new();
-    for &(name, param) in FITTED {
-        let r = fit(&whole, &[param], &neutral);
-        let held = fit(&train, &[param], &neutral);
-        let key = param.key().to_string();
-        let value = match param {
-            Param::Lag => r.effects.lag_s,
-            Param::Highpass => r.effects.highpass_hz,
-            Param::Mass => r.effects.mass_kg,
-            Param::Air => r.effects.air_damping_n_s_m,
-            Param::Gain => r.effects.gain,
+    let (baseline, mut candidates, mut fits, ln_n, chi2_0) = {
+        let obs = build_obs(&setup, &grid);
+        let ts = TermSets::new(&obs);
+        let (chi2_0, n_data, p0) = score(&ts.whole, &neutral);
+        let ln_n = (n_data as f64).ln();
+        let baseline = Baseline {
+            chi2: chi2_0,
+            n_data,
+            p_value: p0,
+            shape_p_value: ts.shape_p(&neutral),
+            heldout_error: rms_error_n(&ts.test, &neutral),
         };
-        candidates.push(Candidate {
-            name: name.to_string(),
-            params: BTreeMap::from([(key.clone(), value)]),
-            stderr: BTreeMap::from([(key, r.stderr[0])]),
-            heldout_error: rms_error_n(&test, &held.effects),
-            delta_bic: r.chi2 + ln_n - chi2_0,
-            chi2: r.chi2,
-            p_value: r.p_value,
-            shape_p_value: shape_p(&r.effects),
-            at_bound: r.at_bound,
-        });
-        fits.push(r);
-    }
+        let mut candidates = Vec::new();
+        let mut fits = Vec::new();
+        for &(name, param) in FITTED {
+            let (c, r) = candidate(name, param, &neutral, &ts, chi2_0, ln_n);
+            candidates.push(c);
+            fits.push(r);
+        }
+        (baseline, candidates, fits, ln_n, chi2_0)
+    };
 
     // Stray tones.
     let mut tones = Vec::new();
     for (i, r) in recordings.iter().chain(empty.unwrap_or(&[])).enumerate() {
         let p = &prepared[i];
         let model: &[f64] = key_of[i]
-            .map(|g| ens[g].periodogram.as_slice())
+            .map(|g| grid[0].1[g].periodogram.as_slice())
             .unwrap_or(&[]);
         tones.extend(tones::find_tones(
             &r.force.values,
@@ -502,36 +503,65 @@ pub fn diagnose_shaker(
         ));
     }
 
-    // Decision.
+    // Decision among the linear effects.
     let thr = opts.p_threshold;
     let ok = |c: &Candidate| c.p_value >= thr && c.shape_p_value >= thr && !c.at_bound;
-    let best = candidates
-        .iter()
-        .enumerate()
-        .filter(|(_, c)| ok(c))
-        .min_by(|a, b| a.1.delta_bic.total_cmp(&b.1.delta_bic))
-        .map(|(i, _)| i);
     let baseline_ok = baseline.p_value >= thr && baseline.shape_p_value >= thr;
-    let improves = best
-        .map(|i| candidates[i].delta_bic <= -opts.ambiguity_delta_bic)
-        .unwrap_or(false);
-    let mut ambiguous_with = Vec::new();
-    let (cause, effects) = if baseline_ok && !improves {
-        let c = if tones.is_empty() {
-            "none"
+    let decide = |candidates: &[Candidate]| {
+        let best = candidates
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| ok(c))
+            .min_by(|a, b| a.1.delta_bic.total_cmp(&b.1.delta_bic))
+            .map(|(i, _)| i);
+        let improves = best
+            .map(|i| candidates[i].delta_bic <= -opts.ambiguity_delta_bic)
+            .unwrap_or(false);
+        if baseline_ok && !improves {
+            Decision::None
+        } else if let Some(b) = best {
+            Decision::Named(b)
         } else {
-            "stray-tones"
-        };
-        (c.to_string(), neutral)
-    } else if let (Some(b), true) = (best, !baseline_ok || improves) {
-        for (i, c) in candidates.iter().enumerate() {
-            if i != b && ok(c) && c.delta_bic - candidates[b].delta_bic < opts.ambiguity_delta_bic {
-                ambiguous_with.push(c.name.clone());
-            }
+            Decision::Unexplained
         }
-        (candidates[b].name.clone(), fits[b].effects)
-    } else {
-        ("unexplained".to_string(), neutral)
+    };
+    let have_full = prepared.iter().any(|p| !p.empty);
+    let want_friction = have_full
+        && beta0 < FRICTION_BETA_MAX - 0.05
+        && match opts.friction {
+            FrictionFit::Always => true,
+            FrictionFit::Never => false,
+            FrictionFit::Auto => decide(&candidates) == Decision::Unexplained,
+        };
+    if want_friction {
+        let (c, r) = fit_friction(exp, &keys, &setup, &mut grid, opts, chi2_0, ln_n)?;
+        candidates.push(c);
+        fits.push(r);
+    }
+    let obs = build_obs(&setup, &grid);
+    let ts = TermSets::new(&obs);
+    let mut ambiguous_with = Vec::new();
+    let (cause, effects) = match decide(&candidates) {
+        Decision::None => {
+            let c = if tones.is_empty() {
+                "none"
+            } else {
+                "stray-tones"
+            };
+            (c.to_string(), neutral)
+        }
+        Decision::Named(b) => {
+            for (i, c) in candidates.iter().enumerate() {
+                if i != b
+                    && ok(c)
+                    && c.delta_bic - candidates[b].delta_bic < opts.ambiguity_delta_bic
+                {
+                    ambiguous_with.push(c.name.clone());
+                }
+            }
+            (candidates[b].name.clone(), fits[b].effects)
+        }
+        Decision::Unexplained => ("unexplained".to_string(), neutral),
     };
     let would_resolve = resolve_hint(
         &cause,
@@ -542,13 +572,13 @@ pub fn diagnose_shaker(
         Some(i) => candidates[i].heldout_error,
         None => baseline.heldout_error,
     };
-    let (chi2_x, _, p_x) = score(&whole, &effects);
+    let (chi2_x, _, p_x) = score(&ts.whole, &effects);
     let extended_model = ExtendedModel {
         cause: cause.clone(),
         effects,
         chi2: chi2_x,
         p_value: p_x,
-        shape_p_value: shape_p(&effects),
+        shape_p_value: ts.shape_p(&effects),
     };
     let gain = Gain {
         heldout_error_before: baseline.heldout_error,
@@ -586,15 +616,36 @@ pub fn diagnose_shaker(
         .enumerate()
     {
         let corrected = corrected_power(p, r, &effects)?;
+        let stats = |e: &Ensemble| {
+            let v = &e.member_power_w;
+            let n = v.len() as f64;
+            let m = v.iter().sum::<f64>() / n;
+            let s = (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+            (m, s)
+        };
         let (model_power_w, model_power_std_w) = match key_of[i] {
             Some(g) => {
-                let v = &ens[g].member_power_w;
-                let n = v.len() as f64;
-                let m = v.iter().sum::<f64>() / n;
-                let s = (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+                let (m, s) = stats(&grid[0].1[g]);
                 (Some(m), Some(s))
             }
             None => (None, None),
+        };
+        // The extended model's prediction: the bead model changes only with
+        // a fitted tangential restitution (interpolated like the force).
+        let extended_model_power_w = match (key_of[i], effects.tangential_restitution) {
+            (Some(g), Some(beta)) => {
+                let mut pts: Vec<model::GridPoint> = grid
+                    .iter()
+                    .map(|(b, en)| model::GridPoint {
+                        beta: *b,
+                        mean: C::new(stats(&en[g]).0, 0.0),
+                        cov: Cov2::default(),
+                    })
+                    .collect();
+                pts.sort_by(|a, b| a.beta.total_cmp(&b.beta));
+                Some(model::interpolate(&pts, beta).0.re)
+            }
+            _ => model_power_w,
         };
         recs.push(RecordingResult {
             name: p.name.clone(),
@@ -609,10 +660,21 @@ pub fn diagnose_shaker(
             power_truth_w: p.truth,
             model_power_w,
             model_power_std_w,
+            extended_model_power_w,
         });
     }
     let notes = vec![
-        "particle-friction is not fitted: a frictional granulate shows as `unexplained`".to_string(),
+        match (want_friction, opts.friction) {
+            (true, _) => format!(
+                "particle-friction: tangential restitution fitted on ensembles at beta = {:?}",
+                grid.iter().map(|g| g.0).collect::<Vec<_>>()
+            ),
+            (false, FrictionFit::Never) => "particle-friction was not fitted (FrictionFit::Never)".to_string(),
+            (false, _) if beta0 >= FRICTION_BETA_MAX - 0.05 => format!(
+                "particle-friction is not fitted: the declared tangential restitution {beta0} leaves no frictional range below {FRICTION_BETA_MAX}"
+            ),
+            (false, _) => "particle-friction was not fitted: another effect (or none) explains the data, and its ensembles cost as much as the baseline's".to_string(),
+        },
         format!(
             "harmonic 1 is fitted; harmonics 2..={k_max} only check the shape (they depend on the granular model)"
         ),
@@ -633,6 +695,231 @@ pub fn diagnose_shaker(
     })
 }
 
+/// What the observations are built from besides the ensembles.
+struct ObsSetup<'a> {
+    prepared: &'a [Prepared],
+    key_of: &'a [Option<usize>],
+    k_max: usize,
+    m_decl: f64,
+    m_rigid: f64,
+}
+
+/// The observations per span (whole, first half, second half); `grid[0]` is
+/// the declared model, further entries other tangential restitutions.
+fn build_obs(setup: &ObsSetup, grid: &[(f64, Vec<Ensemble>)]) -> Vec<Vec<Obs>> {
+    let mut order: Vec<usize> = (0..grid.len()).collect();
+    order.sort_by(|&a, &b| grid[a].0.total_cmp(&grid[b].0));
+    (0..3)
+        .map(|s| {
+            setup
+                .prepared
+                .iter()
+                .enumerate()
+                .filter(|(_, p)| s < p.spans.len())
+                .map(|(i, p)| {
+                    let g = setup.key_of[i];
+                    let n_ens = g.map(|g| grid[0].1[g].members).unwrap_or(0);
+                    Obs {
+                        rec: i,
+                        w: 2.0 * PI * p.drive_hz,
+                        m_decl: setup.m_decl,
+                        m_rigid: if p.empty { setup.m_rigid } else { 0.0 },
+                        n_ens,
+                        h: (0..setup.k_max)
+                            .map(|k| {
+                                let (b_mean, b_cov, b_noise) = match g {
+                                    Some(g) => {
+                                        let st = &grid[0].1[g].spans[s];
+                                        (st.mean[k], st.cov[k], st.noise[k])
+                                    }
+                                    None => (C::new(0.0, 0.0), Cov2::default(), 0.0),
+                                };
+                                let b_grid = match g {
+                                    Some(g) if grid.len() > 1 => order
+                                        .iter()
+                                        .map(|&j| {
+                                            let st = &grid[j].1[g].spans[s];
+                                            model::GridPoint {
+                                                beta: grid[j].0,
+                                                mean: st.mean[k],
+                                                cov: st.cov[k],
+                                            }
+                                        })
+                                        .collect(),
+                                    _ => Vec::new(),
+                                };
+                                HarmObs {
+                                    k: k + 1,
+                                    f: p.f[s].at[k],
+                                    a: p.a[s].at[k],
+                                    b_mean,
+                                    b_cov,
+                                    b_grid,
+                                    // The beads' own fluctuation is in both
+                                    // noise estimates: keep the sensor's.
+                                    noise_f: (p.f[s].noise_var[k] - b_noise).max(0.0),
+                                    noise_a: p.a[s].noise_var[k],
+                                }
+                            })
+                            .collect(),
+                    }
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// The term sets the statistics run over.
+struct TermSets<'a> {
+    /// Fundamentals over the whole windows.
+    whole: Terms<'a>,
+    /// Fundamentals over the first halves (fit) and second halves (held out).
+    train: Terms<'a>,
+    test: Terms<'a>,
+    /// Harmonics 2..K over the whole windows.
+    shape: Terms<'a>,
+}
+
+impl<'a> TermSets<'a> {
+    fn new(obs: &'a [Vec<Obs>]) -> Self {
+        let fund = |s: usize| -> Terms<'a> { obs[s].iter().map(|o| (o, 0)).collect() };
+        let shape: Terms = obs[0]
+            .iter()
+            .flat_map(|o| (1..o.h.len()).map(move |i| (o, i)))
+            .collect();
+        let have_halves = !obs[1].is_empty() && obs[1].len() == obs[0].len();
+        let (train, test) = if have_halves {
+            (fund(1), fund(2))
+        } else {
+            (fund(0), fund(0))
+        };
+        TermSets {
+            whole: fund(0),
+            train,
+            test,
+            shape,
+        }
+    }
+
+    fn shape_p(&self, e: &Effects) -> f64 {
+        if self.shape.is_empty() {
+            1.0
+        } else {
+            score(&self.shape, e).2
+        }
+    }
+}
+
+/// The outcome among the fitted candidates.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Decision {
+    None,
+    Named(usize),
+    Unexplained,
+}
+
+/// Fits one parameter from `start` and scores it as a candidate.
+fn candidate(
+    name: &str,
+    param: Param,
+    start: &Effects,
+    ts: &TermSets,
+    chi2_0: f64,
+    ln_n: f64,
+) -> (Candidate, model::FitResult) {
+    let r = fit(&ts.whole, &[param], start);
+    let held = fit(&ts.train, &[param], start);
+    let key = param.key().to_string();
+    let value = match param {
+        Param::Lag => r.effects.lag_s,
+        Param::Highpass => r.effects.highpass_hz,
+        Param::Mass => r.effects.mass_kg,
+        Param::Air => r.effects.air_damping_n_s_m,
+        Param::Gain => r.effects.gain,
+        Param::Beta => r.effects.tangential_restitution.unwrap_or(f64::NAN),
+    };
+    let c = Candidate {
+        name: name.to_string(),
+        params: BTreeMap::from([(key.clone(), value)]),
+        stderr: BTreeMap::from([(key, r.stderr[0])]),
+        heldout_error: rms_error_n(&ts.test, &held.effects),
+        delta_bic: r.chi2 + ln_n - chi2_0,
+        chi2: r.chi2,
+        p_value: r.p_value,
+        shape_p_value: ts.shape_p(&r.effects),
+        at_bound: r.at_bound,
+    };
+    (c, r)
+}
+
+/// `particle-friction`: the beads' tangential restitution beta, fitted to
+/// the fundamentals on ensembles simulated at a few betas. A probe midway
+/// between the declared beta and sticking (beta = 0) gives a first estimate;
+/// an ensemble at each new estimate refines it (at most two), so that the
+/// final value lies near a simulated beta and the interpolant's error is
+/// small against the fit's standard error.
+fn fit_friction(
+    exp: &Experiment,
+    keys: &[DriveKey],
+    setup: &ObsSetup,
+    grid: &mut Vec<(f64, Vec<Ensemble>)>,
+    opts: &ShakerDiagnoseOptions,
+    chi2_0: f64,
+    ln_n: f64,
+) -> Result<(Candidate, model::FitResult)> {
+    let beta0 = grid[0].0;
+    let simulate_at = |beta: f64| -> Result<Vec<Ensemble>> {
+        let mut e = exp.clone();
+        e.restitution.tangential = beta;
+        simulate_ensembles(
+            &e,
+            keys,
+            opts.ensemble,
+            opts.seed,
+            opts.harmonics,
+            opts.progress,
+        )
+    };
+    let probe = 0.5 * (beta0 + FRICTION_BETA_MAX);
+    grid.push((probe, simulate_at(probe)?));
+    let mut start = probe;
+    for _ in 0..2 {
+        let obs = build_obs(setup, grid);
+        let ts = TermSets::new(&obs);
+        let s = Effects {
+            tangential_restitution: Some(start),
+            ..Effects::default()
+        };
+        let r = fit(&ts.whole, &[Param::Beta], &s);
+        let beta = r.effects.tangential_restitution.unwrap_or(start);
+        let nearest = grid
+            .iter()
+            .map(|g| (g.0 - beta).abs())
+            .fold(f64::INFINITY, f64::min);
+        // Hopeless (friction cannot explain the data) or close enough.
+        if r.p_value < 1e-12 || nearest <= r.stderr[0].max(0.05) {
+            break;
+        }
+        let at = (100.0 * beta).round() / 100.0;
+        grid.push((at, simulate_at(at)?));
+        start = beta;
+    }
+    let obs = build_obs(setup, grid);
+    let ts = TermSets::new(&obs);
+    let s = Effects {
+        tangential_restitution: Some(start),
+        ..Effects::default()
+    };
+    Ok(candidate(
+        "particle-friction",
+        Param::Beta,
+        &s,
+        &ts,
+        chi2_0,
+        ln_n,
+    ))
+}
+
 /// Which extra recording separates the ambiguous explanations.
 fn resolve_hint(cause: &str, others: &[String], have_empty: bool) -> Option<String> {
     if others.is_empty() {
@@ -649,7 +936,7 @@ fn resolve_hint(cause: &str, others: &[String], have_empty: bool) -> Option<Stri
     }
     if has("air-damping") && has("accelerometer-highpass") {
         hints.push(
-            "a reference with another mass between the sensors (--empty DIR: the empty enclosure, or a locked granulate at Gamma < 1): air damping stays c, a high-pass's M w_c changes with M; it separates them only where the beads' in-phase mass is a sizeable part of M",
+            "a reference with another mass between the sensors (--empty DIR: the empty enclosure, or with --empty-kind locked a locked granulate at Gamma < 1, whose whole bead mass N m moves with the enclosure): air damping stays c, a high-pass's M w_c changes with M; it separates them only where the difference in mass is a sizeable part of M",
         );
     }
     if has("sensor-lag") && set.len() > 1 {
@@ -663,7 +950,13 @@ fn resolve_hint(cause: &str, others: &[String], have_empty: bool) -> Option<Stri
     Some(hints.join("; "))
 }
 
-fn prepare(r: &Recording, empty: bool, exp: &Experiment, k_max: usize) -> Result<Prepared> {
+fn prepare(
+    r: &Recording,
+    empty: bool,
+    locked: bool,
+    exp: &Experiment,
+    k_max: usize,
+) -> Result<Prepared> {
     let d = exp
         .drive
         .as_ref()
@@ -675,7 +968,8 @@ fn prepare(r: &Recording, empty: bool, exp: &Experiment, k_max: usize) -> Result
         // The search is free unless meta.toml names the drive, so that a
         // recording of another experiment is caught below with a clear message.
         drive_hint_hz: r.drive_hint_hz,
-        particle_mass_kg: (!empty).then_some(exp.particles.mass_kg * exp.particles.n as f64),
+        particle_mass_kg: (!empty || locked)
+            .then_some(exp.particles.mass_kg * exp.particles.n as f64),
         enclosure_mass_kg: d.enclosure_mass_kg,
         lag_s: s.accel.lag_s - s.force.lag_s,
         accel_highpass_hz: s.accel.highpass_hz,

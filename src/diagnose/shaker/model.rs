@@ -1,6 +1,12 @@
 //! The forward model of the measured force harmonics under a set of
 //! [`Effects`], the whitened residuals against the ensemble's prediction,
 //! and a small Gauss-Newton fit of any subset of the effects' parameters.
+//!
+//! The bead force is the declared ensemble's mean unless
+//! [`Effects::tangential_restitution`] is set: then it is interpolated in
+//! beta between ensembles simulated at a few tangential restitutions
+//! ([`HarmObs::b_grid`]; quadratic through the three nearest, linear with
+//! two), with the covariance of the nearest of them.
 
 use super::stats::{t2_sf, Cov2};
 use rustfft::num_complex::Complex64 as C;
@@ -20,6 +26,9 @@ pub struct Effects {
     pub air_damping_n_s_m: f64,
     /// Force reading per true force (1: calibrated).
     pub gain: f64,
+    /// Tangential restitution beta of the beads (`particle-friction`);
+    /// `None`: the declared experiment's.
+    pub tangential_restitution: Option<f64>,
 }
 
 impl Default for Effects {
@@ -30,8 +39,51 @@ impl Default for Effects {
             mass_kg: 0.0,
             air_damping_n_s_m: 0.0,
             gain: 1.0,
+            tangential_restitution: None,
         }
     }
+}
+
+/// The ensemble's bead force at one harmonic for one tangential restitution.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GridPoint {
+    /// Tangential restitution beta simulated.
+    pub beta: f64,
+    /// Mean of b_k conj(u)^k, N.
+    pub mean: C,
+    /// Covariance of its (re, im) over the members, N^2.
+    pub cov: Cov2,
+}
+
+/// The bead force (mean, covariance) at `beta` from `grid` (sorted by beta).
+pub fn interpolate(grid: &[GridPoint], beta: f64) -> (C, Cov2) {
+    let n = grid.len();
+    let nearest = (0..n)
+        .min_by(|&i, &j| {
+            (grid[i].beta - beta)
+                .abs()
+                .total_cmp(&(grid[j].beta - beta).abs())
+        })
+        .unwrap_or(0);
+    let cov = grid[nearest].cov;
+    if n == 1 {
+        return (grid[0].mean, cov);
+    }
+    // The nearest min(n, 3) points, consecutive in beta.
+    let m = n.min(3);
+    let lo = nearest.saturating_sub(m / 2).min(n - m);
+    let pts = &grid[lo..lo + m];
+    let mut mean = C::new(0.0, 0.0);
+    for (i, p) in pts.iter().enumerate() {
+        let mut l = 1.0;
+        for (j, q) in pts.iter().enumerate() {
+            if i != j {
+                l *= (beta - q.beta) / (p.beta - q.beta);
+            }
+        }
+        mean += p.mean * l;
+    }
+    (mean, cov)
 }
 
 /// One harmonic of one recording over one span, as the fit sees it.
@@ -48,6 +100,9 @@ pub struct HarmObs {
     pub b_mean: C,
     /// Ensemble covariance of (re, im) of the bead force (per member), N^2.
     pub b_cov: Cov2,
+    /// The bead force at other tangential restitutions (the declared one
+    /// included), sorted by beta; empty when only the declared was simulated.
+    pub b_grid: Vec<GridPoint>,
     /// Sensor noise E|c|^2 of the force coefficient, N^2.
     pub noise_f: f64,
     /// Noise E|c|^2 of the acceleration coefficient, (m/s^2)^2.
@@ -63,6 +118,9 @@ pub struct Obs {
     pub w: f64,
     /// Declared enclosure mass, kg.
     pub m_decl: f64,
+    /// Mass moving rigidly with the enclosure besides it: the beads of a
+    /// locked-granulate reference (0 otherwise), kg.
+    pub m_rigid: f64,
     /// Ensemble members (0 for an empty enclosure: no bead force).
     pub n_ens: usize,
     /// Harmonics 1..=K.
@@ -103,17 +161,19 @@ pub fn predict(o: &Obs, i: usize, e: &Effects) -> (C, Cov2) {
     let uk = u.powu(h.k as u32);
     let ak = true_accel(h.a, h.k, o.w, e);
     let wk = h.k as f64 * o.w;
-    let f_true =
-        ak * (o.m_decl + e.mass_kg) + ak * e.air_damping_n_s_m / C::new(0.0, wk) + h.b_mean * uk;
+    let (b_mean, b_cov) = match e.tangential_restitution {
+        Some(beta) if !h.b_grid.is_empty() => interpolate(&h.b_grid, beta),
+        _ => (h.b_mean, h.b_cov),
+    };
+    let m = o.m_decl + o.m_rigid + e.mass_kg;
+    let f_true = ak * m + ak * e.air_damping_n_s_m / C::new(0.0, wk) + b_mean * uk;
     let infl = if o.n_ens > 0 {
         1.0 + 1.0 / o.n_ens as f64
     } else {
         0.0
     };
-    let m = o.m_decl + e.mass_kg;
     let noise = 0.5 * (h.noise_f + m * m * h.noise_a);
-    let cov = h
-        .b_cov
+    let cov = b_cov
         .rotated(uk.arg())
         .combine(e.gain * e.gain * infl, &Cov2::iso(noise), 1.0);
     (f_true * e.gain, cov)
@@ -135,6 +195,8 @@ pub enum Param {
     Mass,
     Air,
     Gain,
+    /// The beads' tangential restitution (interpolated between ensembles).
+    Beta,
 }
 
 impl Param {
@@ -146,6 +208,7 @@ impl Param {
             Param::Mass => "mass_kg",
             Param::Air => "air_damping_n_s_m",
             Param::Gain => "gain",
+            Param::Beta => "tangential_restitution",
         }
     }
     fn get(self, e: &Effects) -> f64 {
@@ -155,6 +218,7 @@ impl Param {
             Param::Mass => e.mass_kg,
             Param::Air => e.air_damping_n_s_m,
             Param::Gain => e.gain,
+            Param::Beta => e.tangential_restitution.unwrap_or(f64::NAN),
         }
     }
     fn set(self, e: &mut Effects, v: f64) {
@@ -164,6 +228,7 @@ impl Param {
             Param::Mass => e.mass_kg = v,
             Param::Air => e.air_damping_n_s_m = v,
             Param::Gain => e.gain = v,
+            Param::Beta => e.tangential_restitution = Some(v),
         }
     }
     /// Step of the numerical derivative.
@@ -174,6 +239,7 @@ impl Param {
             Param::Mass => 1e-4,
             Param::Air => 1e-3,
             Param::Gain => 1e-5,
+            Param::Beta => 1e-3,
         }
     }
     /// Lower bound of the physical range.
@@ -181,6 +247,15 @@ impl Param {
         match self {
             Param::Highpass | Param::Air => Some(0.0),
             Param::Gain => Some(1e-6),
+            Param::Beta => Some(-1.0),
+            _ => None,
+        }
+    }
+    /// Upper bound of the fitted range (beta: the frictional branch up to
+    /// sticking, where the loss of tangential energy, 1 - beta^2, peaks).
+    fn upper(self) -> Option<f64> {
+        match self {
+            Param::Beta => Some(0.0),
             _ => None,
         }
     }
@@ -250,7 +325,12 @@ pub fn fit(terms: &Terms, params: &[Param], start: &Effects) -> FitResult {
         jtj_inv = inv;
         let mut small = true;
         for (j, &p) in params.iter().enumerate() {
-            let v = p.get(&e) - delta[j];
+            let mut v = p.get(&e) - delta[j];
+            // Beta is kept in its range while iterating: the interpolant is
+            // not the model outside the simulated grid.
+            if p == Param::Beta {
+                v = v.clamp(-1.0, 0.0);
+            }
             p.set(&mut e, v);
             if delta[j].abs() > 1e-6 * p.step() {
                 small = false;
@@ -263,8 +343,15 @@ pub fn fit(terms: &Terms, params: &[Param], start: &Effects) -> FitResult {
     let mut at_bound = false;
     for &p in params {
         if let Some(lo) = p.lower() {
-            if p.get(&e) < lo {
+            // Beta is clamped while iterating, so its bound is reached exactly.
+            if p.get(&e) < lo || (p == Param::Beta && p.get(&e) <= lo) {
                 p.set(&mut e, lo);
+                at_bound = true;
+            }
+        }
+        if let Some(hi) = p.upper() {
+            if p.get(&e) >= hi {
+                p.set(&mut e, hi);
                 at_bound = true;
             }
         }
@@ -317,6 +404,7 @@ mod tests {
             rec: 0,
             w,
             m_decl: 1.0,
+            m_rigid: 0.0,
             n_ens: 12,
             h: vec![HarmObs {
                 k: 1,
@@ -324,10 +412,43 @@ mod tests {
                 a,
                 b_mean: b,
                 b_cov: Cov2::iso(1e-4),
+                b_grid: Vec::new(),
                 noise_f: 0.0,
                 noise_a: 0.0,
             }],
         }
+    }
+
+    #[test]
+    fn quadratic_bead_force_is_interpolated_exactly_and_beta_recovered() {
+        // b(beta) quadratic in beta: three grid points give it exactly.
+        let b = |beta: f64| C::new(0.3 - 0.1 * beta * beta, -1.4 + 0.2 * (beta + 1.0));
+        let grid: Vec<GridPoint> = [-1.0, -0.5, 0.0]
+            .iter()
+            .map(|&beta| GridPoint {
+                beta,
+                mean: b(beta),
+                cov: Cov2::iso(1e-4),
+            })
+            .collect();
+        for beta in [-0.9, -0.62, -0.1] {
+            let (m, _) = interpolate(&grid, beta);
+            assert!((m - b(beta)).norm() < 1e-12, "{beta}: {m} vs {}", b(beta));
+        }
+        let truth = Effects::default();
+        let mut o = synthetic(&truth, 2.0 * PI * 4.0);
+        let beta = -0.62;
+        o.h[0].f += (b(beta) - o.h[0].b_mean) * (o.h[0].a / o.h[0].a.norm());
+        o.h[0].b_grid = grid;
+        let terms: Terms = vec![(&o, 0)];
+        let start = Effects {
+            tangential_restitution: Some(-0.5),
+            ..Effects::default()
+        };
+        let r = fit(&terms, &[Param::Beta], &start);
+        let got = r.effects.tangential_restitution.unwrap();
+        assert!((got - beta).abs() < 1e-6, "{got} vs {beta}");
+        assert!(!r.at_bound);
     }
 
     #[test]
