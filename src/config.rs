@@ -323,13 +323,14 @@ impl Default for CameraConfig {
 }
 
 /// Names of the built-in presets.
-pub const PRESETS: &[&str] = &["bannerman2011", "sack2013"];
+pub const PRESETS: &[&str] = &["bannerman2011", "sack2013", "sack2013-vertical"];
 
 /// The built-in preset `name`.
 pub fn preset(name: &str) -> Result<Experiment> {
     match name {
         "bannerman2011" => Ok(bannerman2011()),
         "sack2013" => Ok(sack2013()),
+        "sack2013-vertical" => Ok(sack2013_vertical()),
         _ => Err(Error::param(
             "preset",
             format!(
@@ -437,6 +438,21 @@ fn sack2013() -> Experiment {
     }
 }
 
+/// sack2013's damper on the ground, driven vertically: the same box, beads
+/// and drive (4 Hz, 30 mm, so Gamma = X w^2 / g = 1.93, near the
+/// bouncing-bed optimum w^2 h / (g pi) = 1.84 of its 90 mm clearance),
+/// with gravity along the drive axis. Gravity points to +x, the end wall
+/// the collected start lies on, so the beads start at rest on the floor.
+fn sack2013_vertical() -> Experiment {
+    let mut e = sack2013();
+    e.name = "sack2013-vertical".into();
+    e.description =
+        "sack2013's damper driven vertically on the ground (gravity 9.81 m/s^2 along the drive axis, towards +x)"
+            .into();
+    e.gravity_m_s2 = [9.81, 0.0, 0.0];
+    e
+}
+
 /// Values given on the command line; each `Some` replaces the file's value.
 #[derive(Debug, Clone, Default)]
 pub struct Overrides {
@@ -467,6 +483,10 @@ pub struct Overrides {
     pub positions_csv: Option<std::path::PathBuf>,
     pub drive_hz: Option<f64>,
     pub enclosure_mass_kg: Option<f64>,
+    /// `drive.air_damping_n_s_m` (N s/m).
+    pub air_damping_n_s_m: Option<f64>,
+    /// `sensors.force.gain`.
+    pub force_gain: Option<f64>,
 }
 
 impl Experiment {
@@ -546,6 +566,7 @@ impl Experiment {
         set!(self.run.sample_hz, o.sample_hz);
         set!(self.run.seed, o.seed);
         set!(self.initial.arrangement, o.initial);
+        set!(self.sensors.force.gain, o.force_gain);
         if let Some(p) = &o.positions_csv {
             self.initial.positions_csv = Some(p.clone());
         }
@@ -554,6 +575,7 @@ impl Experiment {
                 set!(d.amplitude_m, o.amplitude_m);
                 set!(d.freq_hz, o.drive_hz);
                 set!(d.enclosure_mass_kg, o.enclosure_mass_kg);
+                set!(d.air_damping_n_s_m, o.air_damping_n_s_m);
             }
             None => set!(self.initial.amplitude_m, o.amplitude_m),
         }
@@ -847,6 +869,18 @@ mod tests {
         e.container.width_m = 0.005;
         assert!(e.validate().unwrap_err().to_string().contains("too small"));
         assert!(preset("nope").is_err());
+    }
+
+    #[test]
+    fn vertical_preset_has_gravity_along_the_drive() {
+        let e = preset("sack2013-vertical").unwrap();
+        e.validate().unwrap();
+        assert_eq!(e.gravity_m_s2, [9.81, 0.0, 0.0]);
+        let mut flat = preset("sack2013").unwrap();
+        flat.gravity_m_s2 = e.gravity_m_s2;
+        assert_eq!(flat.drive, e.drive);
+        assert_eq!(flat.particles, e.particles);
+        assert_eq!(Experiment::from_toml(&e.to_toml()).unwrap(), e);
     }
 
     #[test]

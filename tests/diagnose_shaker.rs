@@ -6,7 +6,9 @@
 //! corrected power is within 1 % of the collision-loss truth.
 
 use gdamp::config::{preset, Experiment};
-use gdamp::diagnose::shaker::{diagnose_shaker, Recording, ShakerDiagnoseOptions, ShakerDiagnosis};
+use gdamp::diagnose::shaker::{
+    diagnose_shaker, Recording, Reference, ShakerDiagnoseOptions, ShakerDiagnosis,
+};
 use gdamp::power::Signal;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -200,11 +202,12 @@ fn a_stray_tone_is_found() {
     assert_eq!(d.tones.len(), 1, "{:?}", d.tones);
     let tone = &d.tones[0];
     assert_eq!(tone.channel, "force");
-    // Known weakness: the reported frequency stderr (white-noise Cramer-Rao)
-    // is too small by a factor of about 5 against the bead force's coloured
-    // background; the test asserts 0.1 record bin and 5 % in amplitude.
     let bin = 1.0 / (r_len_s(&d));
     assert!((tone.freq_hz - f).abs() < 0.1 * bin, "{tone:?}");
+    assert!(
+        (tone.freq_hz - f).abs() <= 3.0 * tone.freq_stderr_hz,
+        "{tone:?}"
+    );
     assert!((tone.amplitude - a).abs() < 0.05 * a, "{tone:?}");
     let r = &d.recordings[0];
     let t = r.power_truth_w.unwrap();
@@ -349,4 +352,137 @@ fn planted_particle_friction_is_named_and_recovered() {
         after.abs() < 0.01 && before.abs() > 2.0 * after.abs(),
         "{before} -> {after}"
     );
+}
+
+/// A locked granulate as the reference: the beads (N m = 124 g) move with
+/// the enclosure as a rigid mass. The simulator gives exactly that for a
+/// resting bed (sack2013-vertical at Gamma = 0.5: b_1 = N m A to 1.4e-5),
+/// but a bed resting under gravity costs ~100 s per record in the event
+/// loop, so the reference here is its rigid equivalent: the empty
+/// enclosure with N m added to its mass, through the same sensor chain.
+/// Recordings at one drive cannot tell air damping from a high-pass; the
+/// locked reference moves M + N m (0.1 + 0.124 kg here) with no bead
+/// dissipation, which pins w_c, and the high-pass then under-predicts the
+/// full runs' damping (their in-phase mass is only M + ~0.04 kg). The
+/// margin is the full run's bead fluctuation: with 12 periods it was a
+/// 2.8-sigma call (dBIC 7.9 < 10), hence 24 here; with M = 1 kg the lever
+/// is too small (dBIC 1.4).
+#[test]
+fn air_and_highpass_are_resolved_with_a_locked_granulate() {
+    let mut rng = ChaCha8Rng::seed_from_u64(12);
+    let mut e = declared();
+    e.drive.as_mut().unwrap().enclosure_mass_kg = 0.1;
+    e.run.duration_s = 7.0;
+    let c = rng.random_range(0.3..1.0);
+    let mut t = e.clone();
+    t.drive.as_mut().unwrap().air_damping_n_s_m = c;
+    let full = [record(&t, 85, "air")];
+    let mut l = t.clone();
+    l.drive.as_mut().unwrap().enclosure_mass_kg += l.particles.n as f64 * l.particles.mass_kg;
+    let locked = empty_record(&l, 86);
+    let d1 = diagnose_shaker(&full, None, &e, &opts()).unwrap();
+    eprintln!("light, full recordings alone:\n{}", show(&d1));
+    let names: Vec<&str> = std::iter::once(d1.cause.as_str())
+        .chain(d1.ambiguous_with.iter().map(String::as_str))
+        .collect();
+    assert!(
+        names.contains(&"air-damping") && names.contains(&"accelerometer-highpass"),
+        "{names:?}"
+    );
+    assert!(d1.would_resolve.as_deref().unwrap().contains("locked"));
+    let o = ShakerDiagnoseOptions {
+        reference: Reference::Locked,
+        ..opts()
+    };
+    let d = diagnose_shaker(&full, Some(&[locked]), &e, &o).unwrap();
+    check(&d, "air-damping", "air_damping_n_s_m", c, true);
+    assert!(
+        !d.ambiguous_with
+            .iter()
+            .any(|n| n == "accelerometer-highpass"),
+        "{}",
+        show(&d)
+    );
+}
+
+/// The vertical preset (gravity along the drive, Gamma = 1.93): clean,
+/// a sensor lag and a force-gain error, each at a seeded random size.
+#[test]
+fn vertical_preset_clean_lag_and_gain() {
+    let mut rng = ChaCha8Rng::seed_from_u64(13);
+    let mut e = declared();
+    e.gravity_m_s2 = preset("sack2013-vertical").unwrap().gravity_m_s2;
+    let d = diagnose_shaker(&[record(&e, 87, "clean")], None, &e, &opts()).unwrap();
+    eprintln!("vertical clean:\n{}", show(&d));
+    assert_eq!(d.cause, "none", "{}", show(&d));
+    let r = &d.recordings[0];
+    let t = r.power_truth_w.unwrap();
+    assert!((r.power_corrected_w - t).abs() < 0.01 * t);
+
+    // A lag: named and recovered, but here one 3 s recording's bead-force
+    // fluctuation (~3 % of the power in this bouncing regime) limits the
+    // corrected power, so it is checked against its propagated uncertainty
+    // |dP/dlag| stderr instead of 1 %.
+    let lag = rng.random_range(2e-4..1e-3);
+    let mut t = e.clone();
+    t.sensors.accel.lag_s = lag;
+    let d = diagnose_shaker(&[record(&t, 88, "lag")], None, &e, &opts()).unwrap();
+    let out = show(&d);
+    eprintln!("vertical, planted lag {lag:.4e}\n{out}");
+    assert_eq!(d.cause, "sensor-lag", "{out}");
+    let c = &d.candidates[0];
+    let (v, s) = (c.params["lag_s"], c.stderr["lag_s"]);
+    assert!((v - lag).abs() < 3.0 * s, "{v} +- {s} vs {lag}");
+    let r = &d.recordings[0];
+    let t = r.power_truth_w.unwrap();
+    let sigma_p = ((r.power_corrected_w - r.power_uncorrected_w) / v).abs() * s;
+    assert!(
+        (r.power_corrected_w - t).abs() < 3.0 * sigma_p,
+        "corrected {} vs truth {t} (+- {sigma_p})",
+        r.power_corrected_w
+    );
+    assert!((r.power_corrected_w - t).abs() < (r.power_uncorrected_w - t).abs());
+
+    let g = 1.0 + rng.random_range(0.02..0.06) * if rng.random_bool(0.5) { 1.0 } else { -1.0 };
+    let mut t = e.clone();
+    t.sensors.force.gain = g;
+    let d = diagnose_shaker(&[record(&t, 89, "gain")], None, &e, &opts()).unwrap();
+    check(&d, "force-gain", "gain", g, true);
+}
+
+/// The tone's frequency error is honest over several seeds: |fit - truth|
+/// <= 3 stderr (the white-noise Cramer-Rao bound it replaced was ~5 times
+/// too small against the bead force's background: one of these seeds, the
+/// 8th of a 16-seed scan, was 5.2 of those off).
+#[test]
+fn stray_tone_frequency_error_is_within_its_stderr_over_seeds() {
+    let e = declared();
+    let mut worst: f64 = 0.0;
+    for seed in [100u64, 103, 105, 107] {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let f = 4.0 * rng.random_range(15..80) as f64 + rng.random_range(1.5..2.5);
+        let a = rng.random_range(0.3..1.0);
+        let mut t = e.clone();
+        t.sensors.force.tone_hz = Some(f);
+        t.sensors.force.tone_amplitude = a;
+        let r = record(&t, seed + 100, "tone");
+        let tones = gdamp::diagnose::shaker::tones::find_tones(
+            &r.force.values,
+            r.force.dt_s,
+            4.0,
+            &[],
+            50.0,
+            "force",
+            "tone",
+        );
+        let tone = tones
+            .iter()
+            .find(|q| (q.freq_hz - f).abs() < 0.5)
+            .unwrap_or_else(|| panic!("seed {seed}: no tone near {f} Hz in {tones:?}"));
+        let z = (tone.freq_hz - f) / tone.freq_stderr_hz;
+        eprintln!("seed {seed}: {f:.3} Hz {a:.3} N: {tone:?} z {z:.2}");
+        worst = worst.max(z.abs());
+        assert!(z.abs() <= 3.0, "seed {seed}: z = {z:.2}: {tone:?}");
+    }
+    eprintln!("worst |z| {worst:.2}");
 }

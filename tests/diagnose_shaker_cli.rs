@@ -153,3 +153,62 @@ fn json_and_report_of_a_clean_recording() {
     assert!(report.join("harmonics.png").is_file());
     assert!(report.join("power.png").is_file());
 }
+
+/// `simulate --force-gain` and `--air-damping-n-s-m` reach the experiment:
+/// with no beads and no noise the force is M a + c v read through the gain,
+/// so it is exactly GAIN times the calibrated record plus c v.
+#[test]
+fn simulate_takes_force_gain_and_air_damping_flags() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |name: &str, extra: &[&str]| -> Vec<(f64, f64)> {
+        let out = dir.path().join(name);
+        let mut args = vec![
+            "simulate",
+            "--preset",
+            "sack2013",
+            "--n-particles",
+            "0",
+            "--enclosure-mass-kg",
+            "0.5",
+            "--duration-s",
+            "2.5",
+            "--sample-hz",
+            "2000",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        let (code, o, err) = gdamp(&args);
+        assert_eq!(code, 0, "{o}{err}");
+        let text = std::fs::read_to_string(out.join("force.csv")).unwrap();
+        text.lines()
+            .skip(1)
+            .map(|l| {
+                let v: Vec<f64> = l.split(',').map(|x| x.parse().unwrap()).collect();
+                (v[0], v[1])
+            })
+            .collect()
+    };
+    let base = run("base", &[]);
+    let gained = run("gain", &["--force-gain", "1.05"]);
+    assert_eq!(base.len(), gained.len());
+    assert!(base.len() > 100);
+    for (b, g) in base.iter().zip(&gained) {
+        assert!(
+            (g.1 - 1.05 * b.1).abs() < 1e-6 * (1.0 + b.1.abs()),
+            "{b:?} {g:?}"
+        );
+    }
+    // Air: c v with v = X w cos(w t) adds a quadrature part of amplitude c X w.
+    let air = run("air", &["--air-damping-n-s-m", "0.8"]);
+    let (x, w) = (0.03, 2.0 * std::f64::consts::PI * 4.0);
+    let max_diff = base
+        .iter()
+        .zip(&air)
+        .map(|(b, a)| (a.1 - b.1).abs())
+        .fold(0.0, f64::max);
+    assert!(
+        (max_diff - 0.8 * x * w).abs() < 0.01 * 0.8 * x * w,
+        "{max_diff}"
+    );
+}

@@ -19,18 +19,37 @@ pub struct ShakerArgs {
     /// A folder of recordings, as `power --batch` reads it.
     #[arg(long, value_name = "DIR")]
     pub batch: Option<PathBuf>,
-    /// Recordings of the empty enclosure (a folder laid out as --batch, or
-    /// one holding force.csv and accel.csv): no bead force is simulated for
-    /// them. A locked granulate (Gamma < 1) belongs in --batch instead, where
-    /// its ensemble simulates the resting beads.
+    /// Reference recordings (a folder laid out as --batch, or one holding
+    /// force.csv and accel.csv): the empty enclosure, or with
+    /// --empty-kind locked a locked granulate; no bead force is simulated for them.
     #[arg(long, value_name = "DIR")]
     pub empty: Option<PathBuf>,
+    /// What the --empty recordings hold: `empty` (the empty enclosure) or
+    /// `locked` (a locked granulate, Gamma < 1: the beads move with the
+    /// enclosure as a rigid mass N m).
+    #[arg(
+        long,
+        value_enum,
+        value_name = "KIND",
+        default_value = "empty",
+        requires = "empty"
+    )]
+    pub empty_kind: EmptyKind,
     /// Drive harmonics compared: 1 is fitted, 2..N check the force's shape.
     #[arg(long, value_name = "N", default_value_t = 6)]
     pub harmonics: usize,
     /// BIC difference below which two explanations are reported as ambiguous.
     #[arg(long, value_name = "DBIC", default_value_t = 10.0)]
     pub ambiguity_bic: f64,
+}
+
+/// The `--empty-kind` values.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum EmptyKind {
+    /// The empty enclosure.
+    Empty,
+    /// A locked granulate (Gamma < 1).
+    Locked,
 }
 
 impl ShakerArgs {
@@ -64,6 +83,10 @@ pub fn run(args: &super::diagnose::Cmd) -> anyhow::Result<()> {
         harmonics: s.harmonics,
         ambiguity_delta_bic: s.ambiguity_bic,
         progress: !args.json,
+        reference: match s.empty_kind {
+            EmptyKind::Empty => shaker::Reference::Empty,
+            EmptyKind::Locked => shaker::Reference::Locked,
+        },
         ..ShakerDiagnoseOptions::default()
     };
     let d = shaker::diagnose_shaker(&recordings, empty.as_deref(), &exp, &opts)?;

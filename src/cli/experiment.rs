@@ -15,7 +15,8 @@ pub struct ExperimentArgs {
         help_heading = "Experiment"
     )]
     pub config: Option<PathBuf>,
-    /// Built-in preset: bannerman2011 (free decay, seed 000) or sack2013 (shaker, seed 004).
+    /// Built-in preset: bannerman2011 (free decay, seed 000), sack2013 (shaker, seed 004) or
+    /// sack2013-vertical (the same shaker on the ground, gravity along the drive axis).
     #[arg(long, value_name = "NAME", help_heading = "Experiment")]
     pub preset: Option<String>,
     /// Inner box length along x, between the end walls (m).
@@ -163,6 +164,22 @@ pub struct ExperimentArgs {
     /// Gravity vector, m/s^2, as X,Y,Z (x along the box axis).
     #[arg(long, value_name = "X,Y,Z", value_parser = parse_vec3, allow_hyphen_values = true, help_heading = "Experiment overrides")]
     pub gravity_m_s2: Option<[f64; 3]>,
+    /// Viscous force c v on a driven enclosure (air drag), added to the measured force (N s/m).
+    #[arg(
+        long,
+        allow_negative_numbers = true,
+        value_name = "N_S_PER_M",
+        help_heading = "Experiment overrides"
+    )]
+    pub air_damping_n_s_m: Option<f64>,
+    /// Calibration gain of the force transducer: it reads GAIN times the true force (1: calibrated).
+    #[arg(
+        long,
+        allow_negative_numbers = true,
+        value_name = "GAIN",
+        help_heading = "Experiment overrides"
+    )]
+    pub force_gain: Option<f64>,
     /// Simulated time (s).
     #[arg(
         long,
@@ -220,6 +237,8 @@ impl ExperimentArgs {
             seed: self.seed,
             initial: self.initial,
             positions_csv: self.initial_positions.clone(),
+            air_damping_n_s_m: self.air_damping_n_s_m,
+            force_gain: self.force_gain,
             ..Default::default()
         }
     }
