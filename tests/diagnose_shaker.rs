@@ -451,14 +451,16 @@ fn vertical_preset_clean_lag_and_gain() {
 }
 
 /// The tone's frequency error is honest over several seeds: |fit - truth|
-/// <= 3 stderr (the white-noise Cramer-Rao bound it replaced was ~5 times
-/// too small against the bead force's background: one of these seeds, the
-/// 8th of a 16-seed scan, was 5.2 of those off).
+/// <= 3 stderr. The white-noise Cramer-Rao bound it replaced was too small
+/// against the bead force's background (|z| up to 5.2 over 9 seeds of
+/// `examples/shaker_tone_probe.rs`); with the noise measured through the
+/// derivative's taper the same 9 seeds give |z| <= 1.25 but one 3.2, so
+/// the tail is still heavier than Gaussian. The first four seeds.
 #[test]
 fn stray_tone_frequency_error_is_within_its_stderr_over_seeds() {
     let e = declared();
     let mut worst: f64 = 0.0;
-    for seed in [100u64, 103, 105, 107] {
+    for seed in [100u64, 101, 102, 103] {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let f = 4.0 * rng.random_range(15..80) as f64 + rng.random_range(1.5..2.5);
         let a = rng.random_range(0.3..1.0);

@@ -438,7 +438,8 @@ mod tests {
         let truth = Effects::default();
         let mut o = synthetic(&truth, 2.0 * PI * 4.0);
         let beta = -0.62;
-        o.h[0].f += (b(beta) - o.h[0].b_mean) * (o.h[0].a / o.h[0].a.norm());
+        let shift = (b(beta) - o.h[0].b_mean) * (o.h[0].a / o.h[0].a.norm());
+        o.h[0].f += shift;
         o.h[0].b_grid = grid;
         let terms: Terms = vec![(&o, 0)];
         let start = Effects {

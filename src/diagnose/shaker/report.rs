@@ -156,21 +156,22 @@ pub fn write_report(d: &ShakerDiagnosis, dir: &Path) -> Result<PathBuf> {
     }
     let _ = writeln!(
         md,
-        "| recording | drive (Hz) | Gamma | power before (W) | after (W) | truth (W) | model (W) |"
+        "| recording | drive (Hz) | Gamma | power before (W) | after (W) | truth (W) | model (W) | extended model (W) |"
     );
-    let _ = writeln!(md, "|---|---|---|---|---|---|---|");
+    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|");
     let opt = |v: Option<f64>| v.map(|x| format!("{x:.5}")).unwrap_or_else(|| "-".into());
     for r in d.recordings.iter().filter(|r| !r.empty) {
         let _ = writeln!(
             md,
-            "| {} | {:.4} | {:.3} | {:.5} | {:.5} | {} | {} |",
+            "| {} | {:.4} | {:.3} | {:.5} | {:.5} | {} | {} | {} |",
             r.name,
             r.drive_hz,
             r.gamma,
             r.power_uncorrected_w,
             r.power_corrected_w,
             opt(r.power_truth_w),
-            opt(r.model_power_w)
+            opt(r.model_power_w),
+            opt(r.extended_model_power_w)
         );
     }
     let _ = writeln!(md, "\n![harmonics](harmonics.png)\n\n![power](power.png)");

@@ -23,7 +23,8 @@ pub struct Tone {
     pub recording: String,
     /// Frequency, Hz.
     pub freq_hz: f64,
-    /// Standard error of the frequency (Cramer-Rao, white noise), Hz.
+    /// Standard error of the frequency (the noise measured through the
+    /// derivative's taper beside the line: [`freq_stderr_hz`]), Hz.
     pub freq_stderr_hz: f64,
     /// Amplitude (one-sided), channel units.
     pub amplitude: f64,
@@ -31,6 +32,71 @@ pub struct Tone {
     pub amplitude_stderr: f64,
     /// Peak over the local median of the periodogram.
     pub peak_over_floor: f64,
+}
+
+/// Standard error of the frequency of a tone of amplitude `amp` at `f` in
+/// `x`, as the maximum of the sin^4-tapered periodogram finds it.
+///
+/// At the peak, Re(S0* S1) = 0 with S0 = sum w x e^{-j w t} and S1 = sum w
+/// (t - T/2) x e^{-j w t}; to first order the frequency error is
+/// dw = Re(e^{-j phi} N1) / ((amp / 2) W2), N1 the noise's S1 and W2 =
+/// sum w (t - T/2)^2. So var(f) = E|N1|^2 / 2 / ((amp / 2) W2 2 pi)^2, and
+/// E|N1|^2 is measured at 3..6 record bins either side through the same
+/// t-weighted taper (the mean over those more than 1.5 bins from a drive
+/// harmonic, whose line would dominate them): this counts the noise's
+/// colour and the leakage of nearby lines and of the bead force's
+/// broadband part into the derivative, which a white-noise Cramer-Rao
+/// bound (sqrt(24) sigma / (2 pi A T sqrt(N)), too small on granular
+/// records by up to ~5) does not.
+pub fn freq_stderr_hz(x: &[f64], dt_s: f64, f: f64, amp: f64, drive_hz: f64) -> f64 {
+    let n = x.len();
+    if n < 16 {
+        return f64::NAN;
+    }
+    let t_w = n as f64 * dt_s;
+    let rec_hz = 1.0 / t_w;
+    let mut freqs = Vec::new();
+    let off_harmonic = |nu: f64| {
+        let k = (nu / drive_hz).round();
+        k < 1.0 || (nu - k * drive_hz).abs() > 1.5 * rec_hz
+    };
+    for j in 3..=6 {
+        for nu in [f + j as f64 * rec_hz, f - j as f64 * rec_hz] {
+            if off_harmonic(nu) {
+                freqs.push(nu);
+            }
+        }
+    }
+    if freqs.is_empty() {
+        freqs.push(f + 4.5 * rec_hz);
+    }
+    let w: Vec<f64> = (0..n)
+        .map(|i| {
+            let s = (PI * i as f64 / n as f64).sin();
+            let s2 = s * s;
+            s2 * s2
+        })
+        .collect();
+    let mid = 0.5 * t_w;
+    let w2: f64 = w
+        .iter()
+        .enumerate()
+        .map(|(i, wi)| wi * (i as f64 * dt_s - mid).powi(2))
+        .sum();
+    let m: Vec<f64> = freqs
+        .iter()
+        .map(|&nu| {
+            let step = -2.0 * PI * nu * dt_s;
+            let mut acc = C::new(0.0, 0.0);
+            for (i, (&xi, &wi)) in x.iter().zip(&w).enumerate() {
+                let ph = step * i as f64;
+                acc += C::new(ph.cos(), ph.sin()) * (xi * wi * (i as f64 * dt_s - mid));
+            }
+            acc.norm_sqr()
+        })
+        .collect();
+    let e_n1 = m.iter().sum::<f64>() / m.len() as f64;
+    (0.5 * e_n1).sqrt() / (0.5 * amp.max(1e-300) * w2 * 2.0 * PI)
 }
 
 /// |FFT(hann x)|^2 over bins 0..=n/2.
@@ -130,12 +196,11 @@ pub fn find_tones(
         let amp = 2.0 * c[0].norm();
         let mut nv: Vec<f64> = c[1..].iter().map(|z| z.norm_sqr()).collect();
         let var = super::harmonics::median(&mut nv) / std::f64::consts::LN_2;
-        let t = n as f64 * dt_s;
         tones.push(Tone {
             channel: channel.to_string(),
             recording: recording.to_string(),
             freq_hz: f,
-            freq_stderr_hz: 24f64.sqrt() * var.sqrt() / (2.0 * PI * amp.max(1e-300) * t),
+            freq_stderr_hz: freq_stderr_hz(x, dt_s, f, amp, drive_hz),
             amplitude: amp,
             amplitude_stderr: (2.0 * var).sqrt(),
             peak_over_floor: p[i] / floor,
