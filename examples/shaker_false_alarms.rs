@@ -2,7 +2,8 @@
 //! records (sack2013, 1 kg enclosure, 12 periods, the test suite's set-up),
 //! and how far out of the catalogue a Coulomb guide friction lands.
 //!
-//! `cargo run --release --example shaker_false_alarms -- [N_CLEAN]`
+//! `cargo run --release --example shaker_false_alarms -- [N_CLEAN] [ENSEMBLE]`
+//! (defaults 10 and 8, the test suite's ensemble).
 use gdamp::config::{preset, Experiment};
 use gdamp::diagnose::shaker::{diagnose_shaker, Recording, ShakerDiagnoseOptions};
 use gdamp::power::Signal;
@@ -42,8 +43,12 @@ fn main() {
         .and_then(|s| s.parse().ok())
         .unwrap_or(10);
     let e = declared();
+    let members: usize = std::env::args()
+        .nth(2)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(8);
     let opts = ShakerDiagnoseOptions {
-        ensemble: 8,
+        ensemble: members,
         ..Default::default()
     };
     let mut alarms = 0;
