@@ -84,3 +84,35 @@ fn main() -> ExitCode {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use clap::CommandFactory;
+
+    /// clap's own consistency checks (they run in debug builds only).
+    #[test]
+    fn cli_is_consistent() {
+        super::Cli::command().debug_assert();
+    }
+
+    /// No subcommand has two arguments with one flag name (clap checks this
+    /// only in debug builds, and a release build would silently share the
+    /// value between them).
+    #[test]
+    fn flag_names_are_unique_in_every_subcommand() {
+        fn check(cmd: &clap::Command, path: &str) {
+            let mut seen = std::collections::BTreeMap::new();
+            for a in cmd.get_arguments() {
+                if let Some(l) = a.get_long() {
+                    if let Some(other) = seen.insert(l.to_string(), a.get_id().to_string()) {
+                        panic!("{path}: --{l} is both `{other}` and `{}`", a.get_id());
+                    }
+                }
+            }
+            for sub in cmd.get_subcommands() {
+                check(sub, &format!("{path} {}", sub.get_name()));
+            }
+        }
+        check(&super::Cli::command(), "gdamp");
+    }
+}

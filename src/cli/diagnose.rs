@@ -16,6 +16,9 @@ use std::path::PathBuf;
 /// name the physical cause of the difference, extend the model with it and
 /// measure how much better it predicts.
 #[derive(Debug, Args)]
+#[command(mut_arg("seed", |a| a.help(
+    "Seed of the ensemble's first member: member i has bead arrangement SEED + i [default: 1000]"
+)))]
 pub struct Cmd {
     /// Measured free-decay trajectory: CSV with `t_s` and `box_x_m`.
     #[arg(value_name = "MEASURED.csv")]
@@ -25,9 +28,6 @@ pub struct Cmd {
     /// Simulations per ensemble (bead arrangements or noise seeds).
     #[arg(long, value_name = "N", default_value_t = 12)]
     pub ensemble: usize,
-    /// Seed of the ensemble's first member.
-    #[arg(long, value_name = "SEED", default_value_t = 1000)]
-    pub seed: u64,
     /// Fit these baseline parameters first, as the paper did (e_pp, e_pw).
     #[arg(long, value_name = "e_pp,e_pw", value_delimiter = ',')]
     pub fit: Vec<String>,
@@ -45,6 +45,14 @@ pub struct Cmd {
     pub report: Option<PathBuf>,
     #[command(flatten)]
     pub exp: ExperimentArgs,
+}
+
+impl Cmd {
+    /// The ensemble's first seed: the experiment flags' `--seed`, which here
+    /// means the first member's arrangement (the measurement's is unknown).
+    pub fn ensemble_seed(&self) -> u64 {
+        self.exp.seed.unwrap_or(1000)
+    }
 }
 
 /// Dispatches to the shaker diagnosis when force or acceleration records are given.
@@ -82,7 +90,7 @@ pub fn run(args: Cmd) -> anyhow::Result<()> {
     };
     let opts = DiagnoseOptions {
         ensemble: args.ensemble,
-        seed: args.seed,
+        seed: args.ensemble_seed(),
         fit_baseline: args.fit.clone(),
         candidates,
         progress: !args.json,

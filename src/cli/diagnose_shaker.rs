@@ -155,7 +155,7 @@ fn run_each(args: &super::diagnose::Cmd, dir: &Path, table: &Path) -> anyhow::Re
 fn options(args: &super::diagnose::Cmd) -> ShakerDiagnoseOptions {
     ShakerDiagnoseOptions {
         ensemble: args.ensemble,
-        seed: args.seed,
+        seed: args.ensemble_seed(),
         harmonics: args.shaker.harmonics,
         ambiguity_delta_bic: args.shaker.ambiguity_bic,
         progress: !args.json,
