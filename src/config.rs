@@ -487,6 +487,27 @@ pub struct Overrides {
     pub air_damping_n_s_m: Option<f64>,
     /// `sensors.force.gain`.
     pub force_gain: Option<f64>,
+    /// `sensors.force.noise_std` (N).
+    pub force_noise_n: Option<f64>,
+    /// `sensors.accel.noise_std` (m/s^2).
+    pub accel_noise_m_s2: Option<f64>,
+    /// `sensors.*.quantisation_bits` of both channels.
+    pub adc_bits: Option<u32>,
+    /// `sensors.accel.lag_s` (s).
+    pub accel_lag_s: Option<f64>,
+    /// `sensors.accel.highpass_hz` (Hz).
+    pub accel_highpass_hz: Option<f64>,
+    /// `sensors.force.tone_hz` and `tone_amplitude`: (Hz, N).
+    pub force_tone: Option<[f64; 2]>,
+}
+
+impl Overrides {
+    /// Whether a flag that only a driven experiment (`[drive]`) has is set.
+    pub fn has_drive_only(&self) -> bool {
+        self.drive_hz.is_some()
+            || self.enclosure_mass_kg.is_some()
+            || self.air_damping_n_s_m.is_some()
+    }
 }
 
 impl Experiment {
@@ -567,6 +588,20 @@ impl Experiment {
         set!(self.run.seed, o.seed);
         set!(self.initial.arrangement, o.initial);
         set!(self.sensors.force.gain, o.force_gain);
+        set!(self.sensors.force.noise_std, o.force_noise_n);
+        set!(self.sensors.accel.noise_std, o.accel_noise_m_s2);
+        set!(self.sensors.accel.lag_s, o.accel_lag_s);
+        if let Some(b) = o.adc_bits {
+            self.sensors.force.quantisation_bits = Some(b);
+            self.sensors.accel.quantisation_bits = Some(b);
+        }
+        if o.accel_highpass_hz.is_some() {
+            self.sensors.accel.highpass_hz = o.accel_highpass_hz;
+        }
+        if let Some([f, a]) = o.force_tone {
+            self.sensors.force.tone_hz = Some(f);
+            self.sensors.force.tone_amplitude = a;
+        }
         if let Some(p) = &o.positions_csv {
             self.initial.positions_csv = Some(p.clone());
         }
@@ -828,6 +863,38 @@ impl Experiment {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn sensor_and_drive_overrides_reach_the_experiment() {
+        let mut e = preset("sack2013").unwrap();
+        e.apply(&Overrides {
+            drive_hz: Some(6.0),
+            enclosure_mass_kg: Some(0.7),
+            force_noise_n: Some(0.03),
+            accel_noise_m_s2: Some(0.2),
+            adc_bits: Some(14),
+            accel_lag_s: Some(-2e-4),
+            accel_highpass_hz: Some(0.5),
+            force_tone: Some([120.0, 0.05]),
+            force_gain: Some(1.02),
+            ..Default::default()
+        });
+        let d = e.drive.as_ref().unwrap();
+        assert_eq!((d.freq_hz, d.enclosure_mass_kg), (6.0, 0.7));
+        let (f, a) = (&e.sensors.force, &e.sensors.accel);
+        assert_eq!((f.noise_std, a.noise_std), (0.03, 0.2));
+        assert_eq!(
+            (f.quantisation_bits, a.quantisation_bits),
+            (Some(14), Some(14))
+        );
+        assert_eq!((a.lag_s, a.highpass_hz), (-2e-4, Some(0.5)));
+        assert_eq!(
+            (f.tone_hz, f.tone_amplitude, f.gain),
+            (Some(120.0), 0.05, 1.02)
+        );
+        e.validate().unwrap();
+        assert!(!Overrides::default().has_drive_only());
+    }
 
     #[test]
     fn preset_round_trips_through_toml() {

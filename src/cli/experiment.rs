@@ -180,6 +180,35 @@ pub struct ExperimentArgs {
         help_heading = "Experiment overrides"
     )]
     pub force_gain: Option<f64>,
+    /// Drive frequency of a driven experiment (Hz).
+    #[arg(long, value_name = "HZ", help_heading = "Shaker")]
+    pub drive_hz: Option<f64>,
+    /// Enclosure mass of a driven experiment (kg): adds M_enc a to the force.
+    #[arg(long, value_name = "KG", help_heading = "Shaker")]
+    pub enclosure_mass_kg: Option<f64>,
+    /// Force transducer noise, standard deviation (N).
+    #[arg(long, value_name = "N", help_heading = "Shaker sensors")]
+    pub force_noise_n: Option<f64>,
+    /// Accelerometer noise, standard deviation (m/s^2).
+    #[arg(long, value_name = "M_PER_S2", help_heading = "Shaker sensors")]
+    pub accel_noise_m_s2: Option<f64>,
+    /// ADC resolution of both channels (bits); full scales from the experiment file.
+    #[arg(long, value_name = "BITS", help_heading = "Shaker sensors")]
+    pub adc_bits: Option<u32>,
+    /// Delay of the accelerometer channel behind the force channel (s).
+    #[arg(
+        long,
+        allow_negative_numbers = true,
+        value_name = "S",
+        help_heading = "Shaker sensors"
+    )]
+    pub accel_lag_s: Option<f64>,
+    /// First-order high-pass of the accelerometer (IEPE coupling), cut-off (Hz).
+    #[arg(long, value_name = "HZ", help_heading = "Shaker sensors")]
+    pub accel_highpass_hz: Option<f64>,
+    /// A stray tone on the force channel (the cooling fan): FREQ_HZ,AMPLITUDE_N.
+    #[arg(long, value_name = "HZ,N", value_parser = parse_vec2, help_heading = "Shaker sensors")]
+    pub force_tone: Option<[f64; 2]>,
     /// Simulated time (s).
     #[arg(
         long,
@@ -197,6 +226,10 @@ pub struct ExperimentArgs {
     /// CSV of initial bead centres relative to the box centre (x_m,y_m,z_m).
     #[arg(long, value_name = "FILE", help_heading = "Experiment overrides")]
     pub initial_positions: Option<PathBuf>,
+}
+
+fn parse_vec2(s: &str) -> Result<[f64; 2], String> {
+    super::parse_numbers(s, ',', "two numbers FREQ_HZ,AMPLITUDE_N")
 }
 
 fn parse_vec3(s: &str) -> Result<[f64; 3], String> {
@@ -239,6 +272,14 @@ impl ExperimentArgs {
             positions_csv: self.initial_positions.clone(),
             air_damping_n_s_m: self.air_damping_n_s_m,
             force_gain: self.force_gain,
+            drive_hz: self.drive_hz,
+            enclosure_mass_kg: self.enclosure_mass_kg,
+            force_noise_n: self.force_noise_n,
+            accel_noise_m_s2: self.accel_noise_m_s2,
+            adc_bits: self.adc_bits,
+            accel_lag_s: self.accel_lag_s,
+            accel_highpass_hz: self.accel_highpass_hz,
+            force_tone: self.force_tone,
             ..Default::default()
         }
     }
@@ -257,7 +298,14 @@ impl ExperimentArgs {
                 ))
             }
         };
-        exp.apply(&self.overrides());
+        let o = self.overrides();
+        if exp.drive.is_none() && o.has_drive_only() {
+            return Err(gdamp::Error::param(
+                "drive",
+                "--drive-hz, --enclosure-mass-kg and --air-damping-n-s-m need a driven experiment (a [drive] section), e.g. --preset sack2013",
+            ));
+        }
+        exp.apply(&o);
         exp.validate()?;
         Ok(exp)
     }

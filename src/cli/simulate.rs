@@ -29,35 +29,6 @@ pub struct Cmd {
     /// collision losses and from `gdamp power` on the simulated records; writes amplitude_scan.csv and .png.
     #[arg(long, value_name = "FROM:TO:STEP")]
     pub scan_amplitude_m: Option<String>,
-    /// Drive frequency of a driven experiment (Hz).
-    #[arg(long, value_name = "HZ", help_heading = "Shaker")]
-    pub drive_hz: Option<f64>,
-    /// Enclosure mass of a driven experiment (kg): adds M_enc a to the force.
-    #[arg(long, value_name = "KG", help_heading = "Shaker")]
-    pub enclosure_mass_kg: Option<f64>,
-    /// Force transducer noise, standard deviation (N).
-    #[arg(long, value_name = "N", help_heading = "Shaker sensors")]
-    pub force_noise_n: Option<f64>,
-    /// Accelerometer noise, standard deviation (m/s^2).
-    #[arg(long, value_name = "M_PER_S2", help_heading = "Shaker sensors")]
-    pub accel_noise_m_s2: Option<f64>,
-    /// ADC resolution of both channels (bits); full scales from the experiment file.
-    #[arg(long, value_name = "BITS", help_heading = "Shaker sensors")]
-    pub adc_bits: Option<u32>,
-    /// Delay of the accelerometer channel behind the force channel (s).
-    #[arg(
-        long,
-        allow_negative_numbers = true,
-        value_name = "S",
-        help_heading = "Shaker sensors"
-    )]
-    pub accel_lag_s: Option<f64>,
-    /// First-order high-pass of the accelerometer (IEPE coupling), cut-off (Hz).
-    #[arg(long, value_name = "HZ", help_heading = "Shaker sensors")]
-    pub accel_highpass_hz: Option<f64>,
-    /// A stray tone on the force channel (the cooling fan): FREQ_HZ,AMPLITUDE_N.
-    #[arg(long, value_name = "HZ,N", help_heading = "Shaker sensors")]
-    pub force_tone: Option<String>,
     /// With a scan: run only share I of N (0-based) of the scan's values, writing
     /// scan.shard-I-of-N.csv (or amplitude_scan.shard-I-of-N.csv); `gdamp merge` joins the shares.
     #[arg(long, value_name = "I/N")]
@@ -81,41 +52,8 @@ pub fn run(args: Cmd) -> anyhow::Result<()> {
     if let Some(fs) = args.sample_hz {
         exp.run.sample_hz = fs;
     }
-    if let Some(d) = exp.drive.as_mut() {
-        if let Some(f) = args.drive_hz {
-            d.freq_hz = f;
-        }
-        if let Some(m) = args.enclosure_mass_kg {
-            d.enclosure_mass_kg = m;
-        }
-    } else if args.drive_hz.is_some()
-        || args.enclosure_mass_kg.is_some()
-        || args.scan_amplitude_m.is_some()
-    {
-        anyhow::bail!("--drive-hz, --enclosure-mass-kg and --scan-amplitude-m need a driven experiment (a [drive] section), e.g. --preset sack2013");
-    }
-    let s = &mut exp.sensors;
-    if let Some(v) = args.force_noise_n {
-        s.force.noise_std = v;
-    }
-    if let Some(v) = args.accel_noise_m_s2 {
-        s.accel.noise_std = v;
-    }
-    if let Some(b) = args.adc_bits {
-        s.force.quantisation_bits = Some(b);
-        s.accel.quantisation_bits = Some(b);
-    }
-    if let Some(v) = args.accel_lag_s {
-        s.accel.lag_s = v;
-    }
-    if let Some(v) = args.accel_highpass_hz {
-        s.accel.highpass_hz = Some(v);
-    }
-    if let Some(spec) = &args.force_tone {
-        let parts: [f64; 2] = super::parse_numbers(spec, ',', "FREQ_HZ,AMPLITUDE_N")
-            .map_err(|e| anyhow::anyhow!("--force-tone: {e}"))?;
-        s.force.tone_hz = Some(parts[0]);
-        s.force.tone_amplitude = parts[1];
+    if exp.drive.is_none() && args.scan_amplitude_m.is_some() {
+        anyhow::bail!("--scan-amplitude-m needs a driven experiment (a [drive] section), e.g. --preset sack2013");
     }
     exp.validate()?;
     if args.shard.is_some() && args.scan_amplitude_m.is_none() && args.scan_box_length_m.is_none() {
