@@ -111,7 +111,9 @@ impl Default for ChannelConfig {
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SensorsConfig {
+    /// The force transducer's chain (N).
     pub force: ChannelConfig,
+    /// The accelerometer's chain (m/s^2).
     pub accel: ChannelConfig,
 }
 
@@ -456,32 +458,59 @@ fn sack2013_vertical() -> Experiment {
 /// Values given on the command line; each `Some` replaces the file's value.
 #[derive(Debug, Clone, Default)]
 pub struct Overrides {
+    /// `container.length_m` (m).
     pub box_length_m: Option<f64>,
+    /// `container.width_m` (m).
     pub box_width_m: Option<f64>,
+    /// `container.height_m` (m).
     pub box_height_m: Option<f64>,
+    /// `container.mass_kg` (kg).
     pub box_mass_kg: Option<f64>,
+    /// `particles.n`.
     pub n_particles: Option<usize>,
+    /// `particles.diameter_m` (m).
     pub particle_diameter_m: Option<f64>,
+    /// `particles.mass_kg`, one bead (kg).
     pub particle_mass_kg: Option<f64>,
+    /// `spring.unloaded_hz` (Hz); replaces a stated `k_n_m`.
     pub unloaded_hz: Option<f64>,
+    /// `spring.k_n_m` (N/m); replaces a stated `unloaded_hz`.
     pub spring_k_n_m: Option<f64>,
+    /// `spring.damping_n_s_m` (N s/m).
     pub spring_damping_n_s_m: Option<f64>,
+    /// `spring.cubic_n_m3` (N/m^3).
     pub spring_cubic_n_m3: Option<f64>,
+    /// `spring.anchor_amplitude_m` (m).
     pub anchor_amplitude_m: Option<f64>,
+    /// `spring.anchor_freq_hz` (Hz).
     pub anchor_freq_hz: Option<f64>,
+    /// `restitution.e_pp`.
     pub e_pp: Option<f64>,
+    /// `restitution.e_pw`.
     pub e_pw: Option<f64>,
+    /// `restitution.elastic_below_m_s` (m/s).
     pub elastic_below_m_s: Option<f64>,
+    /// `restitution.viscoelastic_v_ref_m_s` (m/s).
     pub viscoelastic_v_ref_m_s: Option<f64>,
+    /// `restitution.tangential` (beta, -1 to 1).
     pub tangential_restitution: Option<f64>,
+    /// `initial.amplitude_m` (free decay) or `drive.amplitude_m` (shaker) (m).
     pub amplitude_m: Option<f64>,
+    /// `gravity_m_s2` (m/s^2).
     pub gravity_m_s2: Option<[f64; 3]>,
+    /// `run.duration_s` (s).
     pub duration_s: Option<f64>,
+    /// `run.sample_hz` (Hz).
     pub sample_hz: Option<f64>,
+    /// `run.seed`.
     pub seed: Option<u64>,
+    /// `initial.arrangement`.
     pub initial: Option<Arrangement>,
+    /// `initial.positions_csv`.
     pub positions_csv: Option<std::path::PathBuf>,
+    /// `drive.freq_hz` (Hz).
     pub drive_hz: Option<f64>,
+    /// `drive.enclosure_mass_kg` (kg).
     pub enclosure_mass_kg: Option<f64>,
     /// `drive.air_damping_n_s_m` (N s/m).
     pub air_damping_n_s_m: Option<f64>,

@@ -228,8 +228,11 @@ pub struct Baseline {
 /// One harmonic of one recording: measured against simulated.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct Discrepancy {
+    /// The recording's name.
     pub recording: String,
+    /// Harmonic number (1: the drive frequency).
     pub k: usize,
+    /// Its frequency, k times the measured drive frequency (Hz).
     pub freq_hz: f64,
     /// |F_k| measured (declared corrections applied), one-sided, N.
     pub measured_amplitude_n: f64,
@@ -270,7 +273,9 @@ pub struct Candidate {
 /// Held-out error before and after the cause's correction.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct Gain {
+    /// The baseline's held-out RMS error of the force fundamental (N).
     pub heldout_error_before: f64,
+    /// The extended model's (N).
     pub heldout_error_after: f64,
     /// before / after.
     pub ratio: f64,
@@ -283,20 +288,28 @@ pub struct ExtendedModel {
     pub cause: String,
     /// All effect sizes of the extended model.
     pub effects: Effects,
+    /// chi^2 of the fundamentals under the extended model.
     pub chi2: f64,
+    /// Its consistency p-value.
     pub p_value: f64,
+    /// Consistency p-value of harmonics 2..K under the extended model.
     pub shape_p_value: f64,
 }
 
 /// One recording's numbers.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct RecordingResult {
+    /// The recording's name (its folder, or folder/file stem).
     pub name: String,
     /// An `--empty` reference recording (empty enclosure or locked granulate).
     pub empty: bool,
+    /// Drive frequency measured from the accelerometer (Hz).
     pub drive_hz: f64,
+    /// Drive displacement amplitude X from the accelerometer (m).
     pub amplitude_m: f64,
+    /// Gamma = X w^2 / g.
     pub gamma: f64,
+    /// Whole drive periods analysed.
     pub cycles_used: usize,
     /// `power` with the declared corrections only, W.
     pub power_uncorrected_w: f64,
@@ -318,8 +331,11 @@ pub struct RecordingResult {
 /// What [`diagnose_shaker`] found.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct ShakerDiagnosis {
+    /// How well the stated model fits, before any effect.
     pub baseline: Baseline,
+    /// Measured against simulated force, per recording and harmonic.
     pub discrepancies: Vec<Discrepancy>,
+    /// Every catalogue entry fitted.
     pub candidates: Vec<Candidate>,
     /// A catalogue name, `none` or `unexplained`.
     pub cause: String,
@@ -327,9 +343,13 @@ pub struct ShakerDiagnosis {
     pub ambiguous_with: Vec<String>,
     /// The recording that would tell them apart.
     pub would_resolve: Option<String>,
+    /// The model with the cause added.
     pub extended_model: ExtendedModel,
+    /// Held-out error before and after.
     pub gain: Gain,
+    /// Stray tones found (not drive harmonics).
     pub tones: Vec<Tone>,
+    /// Per recording: drive, power before and after the correction, truth.
     pub recordings: Vec<RecordingResult>,
     /// Simulations per drive.
     pub ensemble: usize,

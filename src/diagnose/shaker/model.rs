@@ -190,10 +190,15 @@ pub fn whitened(o: &Obs, i: usize, e: &Effects) -> [f64; 2] {
 /// Which parameter of [`Effects`] a fit varies.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Param {
+    /// `sensor-lag`: the accelerometer's delay (s).
     Lag,
+    /// `accelerometer-highpass`: its corner frequency (Hz).
     Highpass,
+    /// `enclosure-mass`: the undeclared mass (kg).
     Mass,
+    /// `air-damping`: the viscous coefficient (N s/m).
     Air,
+    /// `force-gain`: the force transducer's gain.
     Gain,
     /// The beads' tangential restitution (interpolated between ensembles).
     Beta,
