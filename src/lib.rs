@@ -17,6 +17,8 @@
 //!
 //! Units are SI and in every name (`dt_s`, `radius_px`, `force_n`).
 
+#![warn(missing_docs)]
+
 pub mod config;
 pub mod demo;
 pub mod diagnose;

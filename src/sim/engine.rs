@@ -29,17 +29,22 @@ use std::collections::BinaryHeap;
 /// Fixed physical parameters of a run.
 #[derive(Debug, Clone)]
 pub struct Params {
+    /// Mass of one bead (kg).
     pub bead_mass_kg: f64,
+    /// Bead diameter sigma (m).
     pub diameter_m: f64,
     /// Inner half-sizes of the box (x, y, z), m.
     pub half_m: [f64; 3],
+    /// Bead-bead normal restitution.
     pub e_pp: f64,
+    /// Bead-wall normal restitution.
     pub e_pw: f64,
     /// Collisions with a normal approach speed below this are elastic (m/s).
     pub elastic_below_m_s: f64,
     /// Viscoelastic restitution: when set, e_pp and e_pw hold at this impact
     /// speed and e(w) = 1 - (1 - e) (w / v_ref)^(1/5) elsewhere (m/s).
     pub viscoelastic_v_ref_m_s: Option<f64>,
+    /// Constant gravity on the beads (m/s^2).
     pub gravity_m_s2: [f64; 3],
     /// Tangential restitution beta in [-1, 1] for bead-bead and bead-end-wall
     /// contacts: the tangential contact velocity becomes -beta times itself.
@@ -50,12 +55,16 @@ pub struct Params {
 /// Cumulative collision losses by class (J), as in seed 000 Fig. 7.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Losses {
+    /// Bead-bead collisions.
     pub pp_j: f64,
+    /// Collisions with the two end walls.
     pub end_walls_j: f64,
+    /// Collisions with the side walls.
     pub side_walls_j: f64,
 }
 
 impl Losses {
+    /// All classes together (J).
     pub fn total_j(&self) -> f64 {
         self.pp_j + self.end_walls_j + self.side_walls_j
     }
@@ -131,9 +140,13 @@ enum EndKind {
 /// Counts of processed events by kind.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct EventCounts {
+    /// Bead-bead collisions.
     pub pair: u64,
+    /// Bead collisions with the side walls.
     pub side_wall: u64,
+    /// Bead collisions with the end walls.
     pub end_wall: u64,
+    /// Bookkeeping steps of the end-wall search (no collision).
     pub recheck: u64,
     /// Cell-grid transits (bookkeeping).
     pub transit: u64,
@@ -163,7 +176,9 @@ pub struct Engine {
     horizon_s: f64,
     /// Current time (s).
     pub t_s: f64,
+    /// Events processed so far.
     pub counts: EventCounts,
+    /// Collision losses so far.
     pub losses: Losses,
     /// Impulse delivered to the beads by the end walls along x, per output
     /// bin (N s): bin k collects contacts in [(k - 1/2) dt, (k + 1/2) dt).
@@ -186,8 +201,11 @@ struct Soa {
 /// The state of one bead at some time.
 #[derive(Debug, Clone, Copy)]
 pub struct BeadState {
+    /// Centre (m), lab frame.
     pub r_m: [f64; 3],
+    /// Velocity (m/s).
     pub v_m_s: [f64; 3],
+    /// Angular velocity (rad/s); zero for smooth spheres.
     pub w_rad_s: [f64; 3],
 }
 

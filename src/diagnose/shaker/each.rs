@@ -1,7 +1,7 @@
 //! Diagnosing each recording of a batch on its own, one table row per
 //! recording (`gdamp diagnose --batch DIR --each TABLE.csv [--shard I/N]`).
 //!
-//! [`diagnose_shaker`](super::diagnose_shaker) over a batch fits the effects
+//! [`diagnose_shaker`] over a batch fits the effects
 //! jointly: one answer for all recordings, which is what separates look-alike
 //! causes across drives. A lab with thousands of recordings from different
 //! sessions wants the other question answered, recording by recording: which
@@ -9,7 +9,7 @@
 //! diagnosis on every recording alone (with the same `--empty` references
 //! and the same ensemble seeds), so each row depends on its recording and
 //! the settings only. That makes the work splittable: with a
-//! [`Shard`](crate::shard::Shard) a run diagnoses only its share and writes
+//! [`Shard`] a run diagnoses only its share and writes
 //! `TABLE.shard-I-of-N.csv` with a manifest, and `gdamp merge TABLE.csv`
 //! joins the shares into the file one unsharded run writes, byte for byte.
 //!

@@ -95,11 +95,11 @@ pub fn t2_sf(t: f64, nu: f64) -> f64 {
 /// A symmetric 2x2 matrix [[xx, xy], [xy, yy]].
 #[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
 pub struct Cov2 {
-    /// Entry [0][0] (for a complex coefficient: the real part's variance).
+    /// Entry `[0][0]` (for a complex coefficient: the real part's variance).
     pub xx: f64,
-    /// Entries [0][1] = [1][0] (the real and imaginary parts' covariance).
+    /// Entries `[0][1]` = `[1][0]` (the real and imaginary parts' covariance).
     pub xy: f64,
-    /// Entry [1][1] (the imaginary part's variance).
+    /// Entry `[1][1]` (the imaginary part's variance).
     pub yy: f64,
 }
 
