@@ -16,9 +16,9 @@
 //! A recording that cannot be read or diagnosed gets a row with `status`
 //! `failed` and the reason in `error`; the others go on.
 
-use super::{diagnose_shaker, read_recording_dir, Recording, ShakerDiagnoseOptions};
+use super::{batch_dirs, diagnose_shaker, read_recording_dir, Recording, ShakerDiagnoseOptions};
 use crate::config::Experiment;
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::shard::{Shard, Split};
 use std::path::{Path, PathBuf};
 
@@ -65,28 +65,6 @@ pub struct EachReport {
     pub shard: Option<Shard>,
     /// Recordings in the whole batch (all shards).
     pub recordings_total: usize,
-}
-
-/// Lists the recording folders of a batch: the subfolders of `dir`, sorted
-/// by name (or `dir` itself when it holds `force.csv`).
-pub fn batch_dirs(dir: &Path) -> Result<Vec<PathBuf>> {
-    let mut subdirs: Vec<PathBuf> = std::fs::read_dir(dir)
-        .map_err(|e| Error::io(dir, e))?
-        .filter_map(|e| e.ok())
-        .map(|e| e.path())
-        .filter(|p| p.is_dir())
-        .collect();
-    subdirs.sort();
-    if subdirs.is_empty() && dir.join("force.csv").is_file() {
-        subdirs.push(dir.to_path_buf());
-    }
-    if subdirs.is_empty() {
-        return Err(Error::file(
-            dir,
-            "no recordings: expected subfolders holding force.csv and accel.csv",
-        ));
-    }
-    Ok(subdirs)
 }
 
 /// Diagnoses every recording under `dir` on its own (or this shard's share)

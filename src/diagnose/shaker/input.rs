@@ -89,6 +89,15 @@ fn load(name: String, force: &Path, accel: &Path, dir: &Path) -> Result<Recordin
 
 /// Reads every subfolder of `dir` (sorted by name) as a recording.
 pub fn read_batch(dir: &Path) -> Result<Vec<Recording>> {
+    batch_dirs(dir)?
+        .iter()
+        .map(|sub| read_recording_dir(sub))
+        .collect()
+}
+
+/// The recording folders of a batch: the subfolders of `dir`, sorted by
+/// name, or `dir` itself when it holds `force.csv`.
+pub fn batch_dirs(dir: &Path) -> Result<Vec<PathBuf>> {
     let mut subdirs: Vec<PathBuf> = std::fs::read_dir(dir)
         .map_err(|e| Error::io(dir, e))?
         .filter_map(|e| e.ok())
@@ -106,14 +115,5 @@ pub fn read_batch(dir: &Path) -> Result<Vec<Recording>> {
             "no recordings: expected subfolders holding force.csv and accel.csv",
         ));
     }
-    subdirs
-        .iter()
-        .map(|sub| {
-            let name = sub
-                .file_name()
-                .map(|n| n.to_string_lossy().into_owned())
-                .unwrap_or_default();
-            load(name, &sub.join("force.csv"), &sub.join("accel.csv"), sub)
-        })
-        .collect()
+    Ok(subdirs)
 }

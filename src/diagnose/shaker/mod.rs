@@ -88,7 +88,7 @@ mod report;
 pub mod stats;
 pub mod tones;
 
-pub use input::{read_batch, read_pair, read_recording_dir};
+pub use input::{batch_dirs, read_batch, read_pair, read_recording_dir};
 pub use model::Effects;
 pub use report::write_report;
 pub use tones::Tone;
