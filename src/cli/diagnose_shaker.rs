@@ -26,8 +26,8 @@ pub struct ShakerArgs {
     #[arg(long, value_name = "DIR")]
     pub empty: Option<PathBuf>,
     /// Diagnose each recording of --batch on its own instead of jointly,
-    /// writing one row per recording to this CSV (`recording,status,cause,
-    /// ambiguous_with,cause_params,...`).
+    /// writing one row per recording to this CSV (columns
+    /// `recording,status,cause,ambiguous_with,cause_params,...`).
     #[arg(long, value_name = "TABLE.csv", requires = "batch")]
     pub each: Option<PathBuf>,
     /// With --each: diagnose only share I of N (0-based) of the batch,
