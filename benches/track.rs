@@ -9,7 +9,7 @@
 //!
 //! Set `GDAMP_BENCH_QUICK=1` for fewer repetitions.
 
-use gdamp::render::frames::{render_frame, Disc, FrameOptions, GrayFrame, Scene};
+use gdamp::render::frames::{random_discs, render_frame, FrameOptions, GrayFrame, Scene};
 use gdamp::track::hough::{detect_circles, detect_circles_reference, Detection, HoughOptions};
 use gdamp::track::link::{link_tracks, link_tracks_dense, LinkOptions};
 use gdamp::track::score::{score_circles, Circle, Score};
@@ -19,22 +19,10 @@ use rayon::prelude::*;
 use std::time::Instant;
 
 fn random_scene(rng: &mut ChaCha8Rng, w: usize, h: usize, r: f64, n: usize, gap: f64) -> Scene {
-    let mut v: Vec<Disc> = Vec::new();
-    let mut tries = 0;
-    while v.len() < n && tries < 200_000 {
-        tries += 1;
-        let x = rng.random_range(r + 2.0..w as f64 - r - 3.0);
-        let y = rng.random_range(r + 2.0..h as f64 - r - 3.0);
-        if v.iter()
-            .all(|d| (d.x_px - x).hypot(d.y_px - y) >= 2.0 * r + gap)
-        {
-            v.push(Disc::new(x, y, r));
-        }
-    }
     Scene {
         width: w,
         height: h,
-        discs: v,
+        discs: random_discs(rng, w, h, r, n, gap),
         outline: None,
     }
 }

@@ -13,30 +13,18 @@
 //! loaded machine inflates less (the wall clock also counts the time the
 //! thread waits for a core).
 
-use gdamp::render::frames::{render_frame, Disc, FrameOptions, GrayFrame, Polarity, Scene};
+use gdamp::render::frames::{random_discs, render_frame, FrameOptions, GrayFrame, Polarity, Scene};
 use gdamp::track::hough::{detect_circles, detect_circles_reference, HoughOptions};
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use std::time::Instant;
 
 fn random_scene(rng: &mut ChaCha8Rng, w: usize, r: f64, n: usize, gap: f64) -> Scene {
-    let mut v: Vec<Disc> = Vec::new();
-    let mut tries = 0;
-    while v.len() < n && tries < 200_000 {
-        tries += 1;
-        let x = rng.random_range(r + 2.0..w as f64 - r - 3.0);
-        let y = rng.random_range(r + 2.0..w as f64 - r - 3.0);
-        if v.iter()
-            .all(|d| (d.x_px - x).hypot(d.y_px - y) >= 2.0 * r + gap)
-        {
-            v.push(Disc::new(x, y, r));
-        }
-    }
     Scene {
         width: w,
         height: w,
-        discs: v,
+        discs: random_discs(rng, w, w, r, n, gap),
         outline: None,
     }
 }

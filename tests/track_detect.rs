@@ -1,29 +1,13 @@
 //! Round trip render -> detect on frames whose truth is known, scored by
 //! Hungarian matching within half a radius (issue 4's frame classes).
 
-use gdamp::render::frames::{render_frame, visible_fractions, Disc, FrameOptions, Polarity, Scene};
+use gdamp::render::frames::{
+    random_discs, render_frame, visible_fractions, Disc, FrameOptions, Polarity, Scene,
+};
 use gdamp::track::hough::{detect_circles, fast_accumulator, reference_accumulator, HoughOptions};
 use gdamp::track::score::{score_circles, Circle, Score};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-
-/// Random non-overlapping discs of radius `r` in a `w x h` frame, at least
-/// `gap` px apart (rim to rim), away from the border by 2 px.
-fn random_discs(rng: &mut ChaCha8Rng, w: usize, h: usize, r: f64, n: usize, gap: f64) -> Vec<Disc> {
-    let mut v: Vec<Disc> = Vec::new();
-    let mut tries = 0;
-    while v.len() < n && tries < 100_000 {
-        tries += 1;
-        let x = rng.random_range(r + 2.0..w as f64 - r - 3.0);
-        let y = rng.random_range(r + 2.0..h as f64 - r - 3.0);
-        if v.iter()
-            .all(|d| (d.x_px - x).hypot(d.y_px - y) >= 2.0 * r + gap)
-        {
-            v.push(Disc::new(x, y, r));
-        }
-    }
-    v
-}
 
 /// Discs on a jittered hexagonal lattice with rim gaps in [0, gap_max] px:
 /// most of them touch or nearly touch their neighbours.

@@ -535,6 +535,34 @@ pub fn render_frame(scene: &Scene, opts: &FrameOptions, frame_index: u64) -> Res
     GrayFrame::from_f64(w, h, &levels, opts.bits)
 }
 
+/// Up to `n` discs of radius `r_px` placed at random in a `width x height`
+/// frame by random sequential addition: each new centre is drawn uniformly,
+/// at least 2 px from the border, and kept if its rim is at least `gap_px`
+/// from every disc already placed. Stops after 200,000 draws, so a frame too
+/// full for `n` discs gets fewer. For detector tests and benchmarks.
+pub fn random_discs<R: rand::Rng>(
+    rng: &mut R,
+    width: usize,
+    height: usize,
+    r_px: f64,
+    n: usize,
+    gap_px: f64,
+) -> Vec<Disc> {
+    let mut v: Vec<Disc> = Vec::new();
+    let mut tries = 0;
+    while v.len() < n && tries < 200_000 {
+        tries += 1;
+        let x = rng.random_range(r_px + 2.0..width as f64 - r_px - 3.0);
+        let y = rng.random_range(r_px + 2.0..height as f64 - r_px - 3.0);
+        if v.iter()
+            .all(|d| (d.x_px - x).hypot(d.y_px - y) >= 2.0 * r_px + gap_px)
+        {
+            v.push(Disc::new(x, y, r_px));
+        }
+    }
+    v
+}
+
 /// Fraction of each disc's area (at mid-exposure) that the camera sees: not
 /// hidden by nearer discs and inside the frame. Sampled on a 0.1 px grid.
 pub fn visible_fractions(scene: &Scene) -> Vec<f64> {
