@@ -907,6 +907,7 @@ fn fit_friction(
     for _ in 0..2 {
         let obs = build_obs(setup, grid);
         let ts = TermSets::new(&obs);
+        start = global_start(&ts, grid, start);
         let s = Effects {
             tangential_restitution: Some(start),
             ..Effects::default()
@@ -928,7 +929,7 @@ fn fit_friction(
     let obs = build_obs(setup, grid);
     let ts = TermSets::new(&obs);
     let s = Effects {
-        tangential_restitution: Some(start),
+        tangential_restitution: Some(global_start(&ts, grid, start)),
         ..Effects::default()
     };
     Ok(candidate(
@@ -939,6 +940,33 @@ fn fit_friction(
         chi2_0,
         ln_n,
     ))
+}
+
+/// The start of the beta fit: the lowest chi^2 of the fundamentals on a
+/// 0.01 scan of the simulated range (and `last`, the previous estimate).
+/// The bead force need not be monotonic in beta (sack2013-vertical, 200
+/// beads: the in-phase part of b_1 has a minimum near beta = -0.6), so a
+/// Gauss-Newton fit from the last estimate can stay in a local minimum of
+/// the interpolant beside the grid point it was refined at, with the
+/// global one elsewhere in the simulated range.
+fn global_start(ts: &TermSets, grid: &[(f64, Vec<Ensemble>)], last: f64) -> f64 {
+    let lo = grid.iter().map(|g| g.0).fold(f64::INFINITY, f64::min);
+    let hi = grid.iter().map(|g| g.0).fold(f64::NEG_INFINITY, f64::max);
+    let chi2 = |beta: f64| {
+        let e = Effects {
+            tangential_restitution: Some(beta),
+            ..Effects::default()
+        };
+        score(&ts.whole, &e).0
+    };
+    let steps = ((hi - lo) / 0.01).ceil().max(1.0) as usize;
+    (0..=steps)
+        .map(|i| lo + (hi - lo) * i as f64 / steps as f64)
+        .chain(std::iter::once(last))
+        .map(|b| (b, chi2(b)))
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(b, _)| b)
+        .unwrap_or(last)
 }
 
 /// Which extra recording separates the ambiguous explanations.
