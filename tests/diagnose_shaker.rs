@@ -405,50 +405,7 @@ fn air_and_highpass_are_resolved_with_a_locked_granulate() {
     );
 }
 
-/// The vertical preset (gravity along the drive, Gamma = 1.93): clean,
-/// a sensor lag and a force-gain error, each at a seeded random size.
-#[test]
-fn vertical_preset_clean_lag_and_gain() {
-    let mut rng = ChaCha8Rng::seed_from_u64(13);
-    let mut e = declared();
-    e.gravity_m_s2 = preset("sack2013-vertical").unwrap().gravity_m_s2;
-    let d = diagnose_shaker(&[record(&e, 87, "clean")], None, &e, &opts()).unwrap();
-    eprintln!("vertical clean:\n{}", show(&d));
-    assert_eq!(d.cause, "none", "{}", show(&d));
-    let r = &d.recordings[0];
-    let t = r.power_truth_w.unwrap();
-    assert!((r.power_corrected_w - t).abs() < 0.01 * t);
-
-    // A lag: named and recovered, but here one 3 s recording's bead-force
-    // fluctuation (~3 % of the power in this bouncing regime) limits the
-    // corrected power, so it is checked against its propagated uncertainty
-    // |dP/dlag| stderr instead of 1 %.
-    let lag = rng.random_range(2e-4..1e-3);
-    let mut t = e.clone();
-    t.sensors.accel.lag_s = lag;
-    let d = diagnose_shaker(&[record(&t, 88, "lag")], None, &e, &opts()).unwrap();
-    let out = show(&d);
-    eprintln!("vertical, planted lag {lag:.4e}\n{out}");
-    assert_eq!(d.cause, "sensor-lag", "{out}");
-    let c = &d.candidates[0];
-    let (v, s) = (c.params["lag_s"], c.stderr["lag_s"]);
-    assert!((v - lag).abs() < 3.0 * s, "{v} +- {s} vs {lag}");
-    let r = &d.recordings[0];
-    let t = r.power_truth_w.unwrap();
-    let sigma_p = ((r.power_corrected_w - r.power_uncorrected_w) / v).abs() * s;
-    assert!(
-        (r.power_corrected_w - t).abs() < 3.0 * sigma_p,
-        "corrected {} vs truth {t} (+- {sigma_p})",
-        r.power_corrected_w
-    );
-    assert!((r.power_corrected_w - t).abs() < (r.power_uncorrected_w - t).abs());
-
-    let g = 1.0 + rng.random_range(0.02..0.06) * if rng.random_bool(0.5) { 1.0 } else { -1.0 };
-    let mut t = e.clone();
-    t.sensors.force.gain = g;
-    let d = diagnose_shaker(&[record(&t, 89, "gain")], None, &e, &opts()).unwrap();
-    check(&d, "force-gain", "gain", g, true);
-}
+// The vertical preset (sack2013-vertical) is in tests/diagnose_shaker_vertical.rs.
 
 /// The tone's frequency error is honest over several seeds: |fit - truth|
 /// <= 3 stderr. The white-noise Cramer-Rao bound it replaced was too small

@@ -1,0 +1,427 @@
+//! The shaker diagnosis on the vertical preset (sack2013-vertical: the same
+//! damper on the ground, gravity 9.81 m/s^2 along the drive, Gamma = 1.93,
+//! a bouncing bed) with a planted effect of a seeded random realistic size:
+//! the effect is named, its size recovered within 3 standard errors, and the
+//! corrected power is within 1 % of the collision-loss truth.
+//!
+//! The records start after 3 s (12 periods) of transient: the bed starts at
+//! rest on the floor and its loss still grows after 1 s (0.557-0.598 W over
+//! seeds 87-92 after 1 s, 0.600-0.611 W after 4 s), and while it gains
+//! energy the shaker's work exceeds the collision loss (+0.45..+0.91 % after
+//! 1 s, -0.14..+0.14 % after 4 s), which is no sensor effect.
+//!
+//! Where one recording cannot pin an effect's size to 1 % of the power
+//! (the beads' own fluctuation of the dissipative part of the fundamental),
+//! a recording of the empty enclosure through the same sensor chain is
+//! added (`--empty`), and the one-recording result is printed beside it.
+
+use gdamp::config::{preset, Experiment};
+use gdamp::diagnose::shaker::{diagnose_shaker, Recording, ShakerDiagnoseOptions, ShakerDiagnosis};
+use gdamp::power::Signal;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// sack2013-vertical with a 1 kg enclosure, 3 s of transient, 12 recorded
+/// periods and a little sensor noise: the declared experiment.
+fn vertical() -> Experiment {
+    let mut e = preset("sack2013-vertical").unwrap();
+    let d = e.drive.as_mut().unwrap();
+    d.enclosure_mass_kg = 1.0;
+    d.transient_s = 3.0;
+    e.run.duration_s = 6.0;
+    e.sensors.force.noise_std = 0.02;
+    e.sensors.accel.noise_std = 0.02;
+    e
+}
+
+fn record(e: &Experiment, seed: u64, name: &str) -> Recording {
+    let mut e = e.clone();
+    e.run.seed = seed;
+    let run = gdamp::sim::simulate(&e, &Default::default()).unwrap();
+    let s = run.shaker.unwrap();
+    let dt = 1.0 / e.run.sample_hz;
+    Recording {
+        name: name.into(),
+        force: Signal::new(s.t_s[0], dt, s.force_n),
+        accel: Signal::new(s.t_s[0], dt, s.accel_m_s2),
+        drive_hint_hz: None,
+        amplitude_hint_m: None,
+        truth_power_w: s.truth.map(|t| t.power_w),
+    }
+}
+
+/// The empty enclosure through the same sensor chain.
+fn empty_record(e: &Experiment, seed: u64) -> Recording {
+    let mut e = e.clone();
+    e.particles.n = 0;
+    record(&e, seed, "empty")
+}
+
+fn opts() -> ShakerDiagnoseOptions {
+    ShakerDiagnoseOptions {
+        ensemble: 8,
+        ..Default::default()
+    }
+}
+
+fn show(d: &ShakerDiagnosis) -> String {
+    let mut s = format!(
+        "cause {} ambiguous {:?}; baseline p {:.2e} shape {:.2e}; held-out ratio {:.2}\n",
+        d.cause, d.ambiguous_with, d.baseline.p_value, d.baseline.shape_p_value, d.gain.ratio
+    );
+    for c in &d.candidates {
+        s += &format!(
+            "  {} {:?} +- {:?} dBIC {:.1} p {:.2e} shape {:.2e}\n",
+            c.name, c.params, c.stderr, c.delta_bic, c.p_value, c.shape_p_value
+        );
+    }
+    for r in &d.recordings {
+        s += &format!(
+            "  {} P {:.5} -> {:.5} truth {:?} model {:?} extended {:?}\n",
+            r.name,
+            r.power_uncorrected_w,
+            r.power_corrected_w,
+            r.power_truth_w,
+            r.model_power_w,
+            r.extended_model_power_w
+        );
+    }
+    s
+}
+
+/// The cause and the names explaining the data as well.
+fn named(d: &ShakerDiagnosis) -> Vec<&str> {
+    std::iter::once(d.cause.as_str())
+        .chain(d.ambiguous_with.iter().map(String::as_str))
+        .collect()
+}
+
+/// One line of the summary: planted, fitted +- stderr, z, power before and
+/// after against the truth (%), held-out ratio.
+fn summary(label: &str, d: &ShakerDiagnosis, name: &str, key: &str, truth: f64) -> String {
+    let r = &d.recordings[0];
+    let t = r.power_truth_w.unwrap();
+    let (v, s) = d
+        .candidates
+        .iter()
+        .find(|c| c.name == name)
+        .map(|c| (c.params[key], c.stderr[key]))
+        .unwrap_or((f64::NAN, f64::NAN));
+    format!(
+        "SUMMARY {label}: cause {} ambiguous {:?}; {key} planted {truth:.4e} fitted {v:.4e} +- {s:.2e} z {:+.2}; power {:+.2} % -> {:+.2} %; held-out ratio {:.2}",
+        d.cause,
+        d.ambiguous_with,
+        (v - truth) / s,
+        100.0 * (r.power_uncorrected_w - t) / t,
+        100.0 * (r.power_corrected_w - t) / t,
+        d.gain.ratio
+    )
+}
+
+/// Checks the named cause, the recovered size and the corrected power.
+fn check(label: &str, d: &ShakerDiagnosis, name: &str, key: &str, truth: f64, power_biased: bool) {
+    let out = show(d);
+    eprintln!("{label}: planted {name} {key} = {truth:.5e}\n{out}");
+    eprintln!("{}", summary(label, d, name, key, truth));
+    assert_eq!(d.cause, name, "{out}");
+    let c = d.candidates.iter().find(|c| c.name == name).unwrap();
+    let (v, s) = (c.params[key], c.stderr[key]);
+    assert!(
+        (v - truth).abs() < 3.0 * s,
+        "{name}: {v} +- {s} vs planted {truth}\n{out}"
+    );
+    let r = &d.recordings[0];
+    let t = r.power_truth_w.unwrap();
+    let (before, after) = (
+        (r.power_uncorrected_w - t) / t,
+        (r.power_corrected_w - t) / t,
+    );
+    assert!(
+        after.abs() < 0.01,
+        "{name}: corrected power off by {after:.4}\n{out}"
+    );
+    if power_biased {
+        assert!(
+            before.abs() > 2.0 * after.abs(),
+            "{name}: {before} -> {after}"
+        );
+    }
+    assert!(
+        d.gain.ratio > 1.0,
+        "{name}: held-out ratio {}",
+        d.gain.ratio
+    );
+}
+
+#[test]
+fn vertical_clean_records_give_none() {
+    let e = vertical();
+    let d = diagnose_shaker(&[record(&e, 87, "clean")], None, &e, &opts()).unwrap();
+    eprintln!("vertical clean:\n{}", show(&d));
+    assert_eq!(d.cause, "none", "{}", show(&d));
+    assert!(d.tones.is_empty());
+    let r = &d.recordings[0];
+    let t = r.power_truth_w.unwrap();
+    eprintln!(
+        "SUMMARY clean: power {:+.2} %",
+        100.0 * (r.power_corrected_w - t) / t
+    );
+    assert!((r.power_corrected_w - t).abs() < 0.01 * t);
+}
+
+/// A lag from one recording is fitted against the ensemble's mean
+/// dissipation, so the beads' fluctuation limits it; that one-recording
+/// result is checked against its propagated uncertainty. The empty
+/// enclosure through the same chain has no bead force and pins the lag.
+#[test]
+fn vertical_lag_alone_and_with_an_empty_recording() {
+    let mut rng = ChaCha8Rng::seed_from_u64(13);
+    let e = vertical();
+    // sensor-lag: 0.2..1 ms (threads, separate conditioning).
+    let lag = rng.random_range(2e-4..1e-3);
+    let mut t = e.clone();
+    t.sensors.accel.lag_s = lag;
+    let full = record(&t, 88, "lag");
+    let d = diagnose_shaker(std::slice::from_ref(&full), None, &e, &opts()).unwrap();
+    let out = show(&d);
+    eprintln!("vertical, planted lag {lag:.4e}, one recording\n{out}");
+    eprintln!(
+        "{}",
+        summary("lag, one recording", &d, "sensor-lag", "lag_s", lag)
+    );
+    assert_eq!(d.cause, "sensor-lag", "{out}");
+    let c = &d.candidates[0];
+    let (v, s) = (c.params["lag_s"], c.stderr["lag_s"]);
+    assert!((v - lag).abs() < 3.0 * s, "{v} +- {s} vs {lag}");
+    let r = &d.recordings[0];
+    let tp = r.power_truth_w.unwrap();
+    let sigma_p = ((r.power_corrected_w - r.power_uncorrected_w) / v).abs() * s;
+    assert!(
+        (r.power_corrected_w - tp).abs() < 3.0 * sigma_p,
+        "corrected {} vs truth {tp} (+- {sigma_p})",
+        r.power_corrected_w
+    );
+    assert!((r.power_corrected_w - tp).abs() < (r.power_uncorrected_w - tp).abs());
+
+    let empty = empty_record(&t, 90);
+    let d = diagnose_shaker(&[full], Some(&[empty]), &e, &opts()).unwrap();
+    check(
+        "lag, with the empty enclosure",
+        &d,
+        "sensor-lag",
+        "lag_s",
+        lag,
+        true,
+    );
+}
+
+#[test]
+fn vertical_force_gain() {
+    let mut rng = ChaCha8Rng::seed_from_u64(14);
+    let e = vertical();
+    // force-gain: a calibration 2..6 % off, either way.
+    let g = 1.0 + rng.random_range(0.02..0.06) * if rng.random_bool(0.5) { 1.0 } else { -1.0 };
+    let mut t = e.clone();
+    t.sensors.force.gain = g;
+    let d = diagnose_shaker(&[record(&t, 89, "gain")], None, &e, &opts()).unwrap();
+    check("gain", &d, "force-gain", "gain", g, true);
+}
+
+/// An undeclared enclosure mass: from one recording it may be confused
+/// with a gain (both scale the reactive force); the empty enclosure
+/// separates them (a mass adds the same dM a there, a gain scales M a).
+#[test]
+fn vertical_enclosure_mass_alone_and_with_an_empty_recording() {
+    let mut rng = ChaCha8Rng::seed_from_u64(15);
+    let e = vertical();
+    // enclosure-mass: 20..60 g undeclared (a plate, screws, the sensor).
+    let dm = rng.random_range(0.02..0.06);
+    let mut t = e.clone();
+    t.drive.as_mut().unwrap().enclosure_mass_kg += dm;
+    let full = record(&t, 91, "mass");
+    let d1 = diagnose_shaker(std::slice::from_ref(&full), None, &e, &opts()).unwrap();
+    eprintln!("vertical mass, one recording:\n{}", show(&d1));
+    eprintln!(
+        "{}",
+        summary("mass, one recording", &d1, "enclosure-mass", "mass_kg", dm)
+    );
+    assert!(named(&d1).contains(&"enclosure-mass"), "{}", show(&d1));
+    let empty = empty_record(&t, 92);
+    let d2 = diagnose_shaker(&[full], Some(&[empty]), &e, &opts()).unwrap();
+    check(
+        "mass, with the empty enclosure",
+        &d2,
+        "enclosure-mass",
+        "mass_kg",
+        dm,
+        false,
+    );
+    assert!(
+        !d2.ambiguous_with.iter().any(|n| n == "force-gain"),
+        "{}",
+        show(&d2)
+    );
+}
+
+/// Air damping: from one recording at one drive it cannot be told from a
+/// high-pass (both add constant damping); the empty enclosure pins c.
+#[test]
+fn vertical_air_damping_alone_and_with_an_empty_recording() {
+    let mut rng = ChaCha8Rng::seed_from_u64(16);
+    let e = vertical();
+    // air-damping: 0.2..1 N s/m.
+    let c = rng.random_range(0.2..1.0);
+    let mut t = e.clone();
+    t.drive.as_mut().unwrap().air_damping_n_s_m = c;
+    let full = record(&t, 93, "air");
+    let d1 = diagnose_shaker(std::slice::from_ref(&full), None, &e, &opts()).unwrap();
+    eprintln!("vertical air, one recording:\n{}", show(&d1));
+    eprintln!(
+        "{}",
+        summary(
+            "air, one recording",
+            &d1,
+            "air-damping",
+            "air_damping_n_s_m",
+            c
+        )
+    );
+    let empty = empty_record(&t, 94);
+    let d2 = diagnose_shaker(&[full], Some(&[empty]), &e, &opts()).unwrap();
+    check(
+        "air, with the empty enclosure",
+        &d2,
+        "air-damping",
+        "air_damping_n_s_m",
+        c,
+        true,
+    );
+}
+
+/// An accelerometer high-pass, with the empty enclosure through the same
+/// chain.
+#[test]
+fn vertical_highpass_alone_and_with_an_empty_recording() {
+    let mut rng = ChaCha8Rng::seed_from_u64(17);
+    let e = vertical();
+    // accelerometer-highpass: IEPE corners 0.1..0.5 Hz.
+    let fc = rng.random_range(0.1..0.5);
+    let mut t = e.clone();
+    t.sensors.accel.highpass_hz = Some(fc);
+    let full = record(&t, 95, "hp");
+    let d1 = diagnose_shaker(std::slice::from_ref(&full), None, &e, &opts()).unwrap();
+    eprintln!("vertical high-pass, one recording:\n{}", show(&d1));
+    eprintln!(
+        "{}",
+        summary(
+            "high-pass, one recording",
+            &d1,
+            "accelerometer-highpass",
+            "highpass_hz",
+            fc
+        )
+    );
+    let empty = empty_record(&t, 96);
+    let d2 = diagnose_shaker(&[full], Some(&[empty]), &e, &opts()).unwrap();
+    check(
+        "high-pass, with the empty enclosure",
+        &d2,
+        "accelerometer-highpass",
+        "highpass_hz",
+        fc,
+        true,
+    );
+}
+
+#[test]
+fn vertical_stray_tone() {
+    let mut rng = ChaCha8Rng::seed_from_u64(18);
+    let e = vertical();
+    // A fan line between drive harmonics (>= 1.5 Hz from them), 0.3..1 N.
+    let f = 4.0 * rng.random_range(15..80) as f64 + rng.random_range(1.5..2.5);
+    let a = rng.random_range(0.3..1.0);
+    let mut t = e.clone();
+    t.sensors.force.tone_hz = Some(f);
+    t.sensors.force.tone_amplitude = a;
+    let d = diagnose_shaker(&[record(&t, 97, "tone")], None, &e, &opts()).unwrap();
+    eprintln!("planted {f} Hz {a} N: {:?}\n{}", d.tones, show(&d));
+    assert_eq!(d.cause, "stray-tones", "{}", show(&d));
+    assert_eq!(d.tones.len(), 1, "{:?}", d.tones);
+    let tone = &d.tones[0];
+    assert_eq!(tone.channel, "force");
+    let r = &d.recordings[0];
+    let bin = r.drive_hz / r.cycles_used as f64;
+    assert!((tone.freq_hz - f).abs() < 0.1 * bin, "{tone:?}");
+    assert!(
+        (tone.freq_hz - f).abs() <= 3.0 * tone.freq_stderr_hz,
+        "{tone:?}"
+    );
+    assert!((tone.amplitude - a).abs() < 0.05 * a, "{tone:?}");
+    let t = r.power_truth_w.unwrap();
+    eprintln!(
+        "SUMMARY tone: {f:.3} Hz {a:.3} N -> {:.3} +- {:.3} Hz (z {:+.2}) {:.3} N; power {:+.2} %",
+        tone.freq_hz,
+        tone.freq_stderr_hz,
+        (tone.freq_hz - f) / tone.freq_stderr_hz,
+        tone.amplitude,
+        100.0 * (r.power_corrected_w - t) / t
+    );
+    assert!((r.power_corrected_w - t).abs() < 0.01 * t);
+}
+
+/// Frictional beads (rough spheres, tangential restitution beta) against a
+/// frictionless declared model. 200 beads (about one layer) instead of
+/// 473: with 473 rough beads the bed under gravity is a dense, collapsing
+/// layer (2.2-4.2 million events and 9-19 s per 4-7 s simulation, against
+/// 60-95 thousand and 0.35-0.5 s with 200). Under gravity friction lowers
+/// the loss (200 beads, seeds 87-88: 0.307 W smooth, 0.243-0.253 W at
+/// beta = -0.6), where in microgravity it raised it.
+#[test]
+fn vertical_particle_friction() {
+    let mut rng = ChaCha8Rng::seed_from_u64(19);
+    let mut e = vertical();
+    e.particles.n = 200;
+    // beta -0.8..-0.4: steel beads between nearly smooth and half-sticking.
+    let beta = rng.random_range(-0.8..-0.4);
+    let mut t = e.clone();
+    t.restitution.tangential = beta;
+    let d = diagnose_shaker(&[record(&t, 98, "friction")], None, &e, &opts()).unwrap();
+    check(
+        "friction",
+        &d,
+        "particle-friction",
+        "tangential_restitution",
+        beta,
+        false,
+    );
+    // The model's prediction improves. Its error is that of the fitted
+    // beta through the loss's slope, |dP/dbeta| stderr (the slope from
+    // the declared to the fitted beta): one 3 s recording pins beta to
+    // ~0.04 and so the prediction to ~2 %, not 1 %.
+    let r = &d.recordings[0];
+    let truth = r.power_truth_w.unwrap();
+    let (model, extended) = (r.model_power_w.unwrap(), r.extended_model_power_w.unwrap());
+    let c = d
+        .candidates
+        .iter()
+        .find(|c| c.name == "particle-friction")
+        .unwrap();
+    let (b, s) = (
+        c.params["tangential_restitution"],
+        c.stderr["tangential_restitution"],
+    );
+    let sigma_p = ((extended - model) / (b - e.restitution.tangential)).abs() * s;
+    let (before, after) = ((model - truth) / truth, (extended - truth) / truth);
+    eprintln!(
+        "SUMMARY friction model power: {:+.2} % -> {:+.2} % (+- {:.2} %) relative to the truth; notes {:?}",
+        100.0 * before,
+        100.0 * after,
+        100.0 * sigma_p / truth,
+        d.notes
+    );
+    assert!(
+        (extended - truth).abs() < 3.0 * sigma_p && before.abs() > 2.0 * after.abs(),
+        "{before} -> {after} (+- {})",
+        sigma_p / truth
+    );
+}
