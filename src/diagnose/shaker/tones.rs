@@ -8,7 +8,8 @@
 //! than 4 bins from every drive harmonic, and the ensemble's mean bead-force
 //! periodogram there is below 10 % of it. The frequency is refined to the
 //! maximum of the sin^4-tapered periodogram; the amplitude is the tapered
-//! coefficient there, its noise from the bins 3..6 record-bins away.
+//! coefficient there, its noise from the bins 3..6 record-bins away or, if
+//! larger, the ensemble's mean bead force at the line's frequency.
 
 use super::harmonics::{tapered_coeffs, Span};
 use rustfft::num_complex::Complex64 as C;
@@ -28,7 +29,8 @@ pub struct Tone {
     pub freq_stderr_hz: f64,
     /// Amplitude (one-sided), channel units.
     pub amplitude: f64,
-    /// Standard error of the amplitude, channel units.
+    /// Standard error of the amplitude (the noise beside the line, or the
+    /// simulated bead force at it if larger), channel units.
     pub amplitude_stderr: f64,
     /// Peak over the local median of the periodogram.
     pub peak_over_floor: f64,
@@ -195,7 +197,21 @@ pub fn find_tones(
         let c = tapered_coeffs(x, dt_s, rec_hz, span, &freqs);
         let amp = 2.0 * c[0].norm();
         let mut nv: Vec<f64> = c[1..].iter().map(|z| z.norm_sqr()).collect();
-        let var = super::harmonics::median(&mut nv) / std::f64::consts::LN_2;
+        let var_beside = super::harmonics::median(&mut nv) / std::f64::consts::LN_2;
+        // The beads' own force at the line's frequency, as the ensemble's
+        // mean periodogram has it there: E|c|^2 = P sum w^2 / (sum h^2
+        // (sum w)^2) = (35/128) / (3/8)^3 P / n^2 for the sin^4 taper w and
+        // the Hann h (a line gives 4 P / n^2, less). It can exceed the
+        // median beside the line: a bouncing bed under gravity has lumps
+        // of bead force between the drive harmonics (a weak period
+        // doubling at odd multiples of half the drive, sack2013-vertical),
+        // which the bins 3..6 away miss.
+        let j = ((f / bin_hz).round() as usize).min(model.len().saturating_sub(1));
+        let var_model = model
+            .get(j)
+            .map(|&m| 35.0 / 128.0 / (0.375f64).powi(3) * m / (n as f64).powi(2))
+            .unwrap_or(0.0);
+        let var = var_beside.max(var_model);
         tones.push(Tone {
             channel: channel.to_string(),
             recording: recording.to_string(),
