@@ -424,7 +424,8 @@ fn vertical_particle_friction() {
     // The model's prediction improves. Its error is that of the fitted
     // beta through the loss's slope, |dP/dbeta| stderr (the slope from
     // the declared to the fitted beta): one 3 s recording pins beta to
-    // ~0.04 and so the prediction to ~2 %, not 1 %.
+    // ~0.04 and so the prediction to ~2 %, not 1 % (four 12 s recordings
+    // do: `vertical_particle_friction_long`).
     let r = &d.recordings[0];
     let truth = r.power_truth_w.unwrap();
     let (model, extended) = (r.model_power_w.unwrap(), r.extended_model_power_w.unwrap());
@@ -451,4 +452,63 @@ fn vertical_particle_friction() {
         "{before} -> {after} (+- {})",
         sigma_p / truth
     );
+}
+
+/// The friction case with more data, for the extended model's prediction
+/// to 1 %: four 12 s recordings (48 periods each) at the same drive,
+/// sharing an ensemble of 16 (158 s of CPU). Measured: beta -0.6167 +-
+/// 0.0088 against -0.6132, the prediction -0.57, +0.33, -0.10, +0.45 %
+/// off the four truths, each +- 0.47 % (from +19.6..+21.4 %).
+#[test]
+#[ignore]
+fn vertical_particle_friction_long() {
+    let mut rng = ChaCha8Rng::seed_from_u64(19);
+    let mut e = vertical();
+    e.particles.n = 200;
+    e.run.duration_s = 15.0;
+    let beta = rng.random_range(-0.8..-0.4);
+    let mut t = e.clone();
+    t.restitution.tangential = beta;
+    let recs: Vec<Recording> = (0..4)
+        .map(|i| record(&t, 98 + i, &format!("friction{i}")))
+        .collect();
+    let o = ShakerDiagnoseOptions {
+        ensemble: 16,
+        ..Default::default()
+    };
+    let d = diagnose_shaker(&recs, None, &e, &o).unwrap();
+    check(
+        "friction, 4 x 12 s",
+        &d,
+        "particle-friction",
+        "tangential_restitution",
+        beta,
+        false,
+    );
+    let c = d
+        .candidates
+        .iter()
+        .find(|c| c.name == "particle-friction")
+        .unwrap();
+    let (b, s) = (
+        c.params["tangential_restitution"],
+        c.stderr["tangential_restitution"],
+    );
+    for r in &d.recordings {
+        let truth = r.power_truth_w.unwrap();
+        let (model, extended) = (r.model_power_w.unwrap(), r.extended_model_power_w.unwrap());
+        let sigma_p = ((extended - model) / (b - e.restitution.tangential)).abs() * s;
+        eprintln!(
+            "SUMMARY friction long {}: measured {:+.2} %, model {:+.2} % -> {:+.2} % (+- {:.2} %); notes {:?}",
+            r.name,
+            100.0 * (r.power_corrected_w - truth) / truth,
+            100.0 * (model - truth) / truth,
+            100.0 * (extended - truth) / truth,
+            100.0 * sigma_p / truth,
+            d.notes
+        );
+        assert!((r.power_corrected_w - truth).abs() < 0.01 * truth);
+        assert!((extended - truth).abs() < 3.0 * sigma_p);
+        assert!((extended - truth).abs() < 0.01 * truth);
+    }
 }
