@@ -60,6 +60,22 @@ fn opts() -> ShakerDiagnoseOptions {
     }
 }
 
+/// The harmonics only: without the bead-free samples' internal empty
+/// reference (the look-alike pairs are ambiguous then).
+fn harmonics_only() -> ShakerDiagnoseOptions {
+    ShakerDiagnoseOptions {
+        quiet_intervals: false,
+        ..opts()
+    }
+}
+
+/// The cause and the candidates listed as ambiguous with it.
+fn named(d: &ShakerDiagnosis) -> Vec<&str> {
+    std::iter::once(d.cause.as_str())
+        .chain(d.ambiguous_with.iter().map(String::as_str))
+        .collect()
+}
+
 fn show(d: &ShakerDiagnosis) -> String {
     let mut s = format!(
         "cause {} ambiguous {:?}; baseline p {:.2e} shape {:.2e}\n",
@@ -233,24 +249,34 @@ fn an_effect_outside_the_catalogue_is_unexplained() {
     assert_eq!(diag.cause, "unexplained", "{}", show(&diag));
 }
 
+/// Mass against gain: one recording's harmonics cannot tell them apart; an
+/// empty-enclosure recording can, and so can the recording's own bead-free
+/// samples (an internal empty reference, on by default).
 #[test]
 fn mass_and_gain_are_ambiguous_alone_and_resolved_with_an_empty_recording() {
     let e = declared();
     let mut t = e.clone();
     t.drive.as_mut().unwrap().enclosure_mass_kg += 0.04;
     let full = record(&t, 79, "mass");
-    let d1 = diagnose_shaker(std::slice::from_ref(&full), None, &e, &opts()).unwrap();
-    eprintln!("one recording:\n{}", show(&d1));
-    let names: Vec<&str> = std::iter::once(d1.cause.as_str())
-        .chain(d1.ambiguous_with.iter().map(String::as_str))
-        .collect();
+    let d1 = diagnose_shaker(std::slice::from_ref(&full), None, &e, &harmonics_only()).unwrap();
+    eprintln!("one recording, harmonics only:\n{}", show(&d1));
+    let names = named(&d1);
     assert!(
         names.contains(&"enclosure-mass") && names.contains(&"force-gain"),
         "{names:?}"
     );
     assert!(d1.would_resolve.as_deref().unwrap().contains("--empty"));
+    let dq = diagnose_shaker(std::slice::from_ref(&full), None, &e, &opts()).unwrap();
+    eprintln!("one recording with its bead-free samples:\n{}", show(&dq));
+    assert_eq!(named(&dq), ["enclosure-mass"], "{}", show(&dq));
+    let c = dq
+        .candidates
+        .iter()
+        .find(|c| c.name == "enclosure-mass")
+        .unwrap();
+    assert!((c.params["mass_kg"] - 0.04).abs() < 3.0 * c.stderr["mass_kg"]);
     let empty = empty_record(&t, 80);
-    let d2 = diagnose_shaker(&[full], Some(&[empty]), &e, &opts()).unwrap();
+    let d2 = diagnose_shaker(&[full], Some(&[empty]), &e, &harmonics_only()).unwrap();
     eprintln!("with the empty enclosure:\n{}", show(&d2));
     assert_eq!(d2.cause, "enclosure-mass");
     assert!(
@@ -279,11 +305,9 @@ fn air_and_highpass_are_ambiguous_alone_and_resolved_with_an_empty_recording() {
     let mut t = e.clone();
     t.drive.as_mut().unwrap().air_damping_n_s_m = 0.6;
     let full = record(&t, 81, "air");
-    let d1 = diagnose_shaker(std::slice::from_ref(&full), None, &e, &opts()).unwrap();
-    eprintln!("heavy, one recording:\n{}", show(&d1));
-    let names: Vec<&str> = std::iter::once(d1.cause.as_str())
-        .chain(d1.ambiguous_with.iter().map(String::as_str))
-        .collect();
+    let d1 = diagnose_shaker(std::slice::from_ref(&full), None, &e, &harmonics_only()).unwrap();
+    eprintln!("heavy, one recording, harmonics only:\n{}", show(&d1));
+    let names = named(&d1);
     assert!(
         names.contains(&"air-damping") && names.contains(&"accelerometer-highpass"),
         "{names:?}"
@@ -295,8 +319,15 @@ fn air_and_highpass_are_ambiguous_alone_and_resolved_with_an_empty_recording() {
         .find(|c| c.name == "air-damping")
         .unwrap()
         .stderr["air_damping_n_s_m"];
+    let dq = diagnose_shaker(std::slice::from_ref(&full), None, &e, &opts()).unwrap();
+    eprintln!(
+        "heavy, one recording with its bead-free samples:\n{}",
+        show(&dq)
+    );
+    check(&dq, "air-damping", "air_damping_n_s_m", 0.6, true);
+    assert_eq!(named(&dq), ["air-damping"], "{}", show(&dq));
     let empty = empty_record(&t, 82);
-    let d2 = diagnose_shaker(&[full], Some(&[empty]), &e, &opts()).unwrap();
+    let d2 = diagnose_shaker(&[full], Some(&[empty]), &e, &harmonics_only()).unwrap();
     eprintln!("heavy, with the empty enclosure:\n{}", show(&d2));
     assert_eq!(d2.cause, "air-damping");
     let c = d2
@@ -380,11 +411,12 @@ fn air_and_highpass_are_resolved_with_a_locked_granulate() {
     let mut l = t.clone();
     l.drive.as_mut().unwrap().enclosure_mass_kg += l.particles.n as f64 * l.particles.mass_kg;
     let locked = empty_record(&l, 86);
-    let d1 = diagnose_shaker(&full, None, &e, &opts()).unwrap();
-    eprintln!("light, full recordings alone:\n{}", show(&d1));
-    let names: Vec<&str> = std::iter::once(d1.cause.as_str())
-        .chain(d1.ambiguous_with.iter().map(String::as_str))
-        .collect();
+    let d1 = diagnose_shaker(&full, None, &e, &harmonics_only()).unwrap();
+    eprintln!(
+        "light, full recordings alone, harmonics only:\n{}",
+        show(&d1)
+    );
+    let names = named(&d1);
     assert!(
         names.contains(&"air-damping") && names.contains(&"accelerometer-highpass"),
         "{names:?}"
@@ -392,7 +424,7 @@ fn air_and_highpass_are_resolved_with_a_locked_granulate() {
     assert!(d1.would_resolve.as_deref().unwrap().contains("locked"));
     let o = ShakerDiagnoseOptions {
         reference: Reference::Locked,
-        ..opts()
+        ..harmonics_only()
     };
     let d = diagnose_shaker(&full, Some(&[locked]), &e, &o).unwrap();
     check(&d, "air-damping", "air_damping_n_s_m", c, true);

@@ -52,6 +52,13 @@ pub struct ShakerArgs {
     /// BIC difference below which two explanations are reported as ambiguous.
     #[arg(long, value_name = "DBIC", default_value_t = 10.0)]
     pub ambiguity_bic: f64,
+    /// Do not use the recordings' bead-free samples (between impacts) as an
+    /// internal empty-enclosure reference. By default they are used where
+    /// impacts occupy fewer than half the samples and the rest is white
+    /// noise: they show the sensor chain (lag, high-pass, mass, gain, air)
+    /// without the granular model, to the precision of the sensor noise.
+    #[arg(long)]
+    pub no_quiet_intervals: bool,
 }
 
 /// The `--empty-kind` values.
@@ -163,6 +170,7 @@ fn options(args: &super::diagnose::Cmd) -> ShakerDiagnoseOptions {
             EmptyKind::Empty => shaker::Reference::Empty,
             EmptyKind::Locked => shaker::Reference::Locked,
         },
+        quiet_intervals: !args.shaker.no_quiet_intervals,
         ..ShakerDiagnoseOptions::default()
     }
 }

@@ -36,6 +36,19 @@
 //!    the ensemble covariance plus the sensor noise) to the fundamentals of
 //!    all recordings jointly; BIC = chi^2 + p ln n ranks them against the
 //!    baseline (no effect).
+//!    Unless `quiet_intervals` is off, every full recording also gives an
+//!    internal empty reference: its force fundamental over the bead-free
+//!    samples between impacts ([`quiet`]), which read `g [(M_decl + dM)
+//!    A_true + c V]` exactly as an empty-enclosure recording would, with the
+//!    precision of the sensor noise. It pins the sensor chain without the
+//!    granular model, so a lag, a high-pass or air damping is sized to the
+//!    noise, not to how well the ensemble predicts this recording's bead
+//!    dissipation (sack2013-vertical, planted lag 4.704e-4 s: 5.56e-4 +-
+//!    5.0e-5 and corrected power +3.8 % without it, 4.7000e-4 +- 4.3e-7 and
+//!    +0.8 % with it), and it separates the look-alike pairs (mass/gain,
+//!    air/high-pass) as an `--empty` recording does. Where impacts fill more
+//!    than half the samples, or the rest is not white noise, there is none
+//!    (the notes say which).
 //! 4. Harmonics 2..K are not used to fit: they depend on the granular model
 //!    (restitution, friction) that is itself under test. They check the
 //!    shape: after the chosen effect (a gain scales them, a lag or a
@@ -84,6 +97,7 @@ mod ensemble;
 pub mod harmonics;
 mod input;
 pub mod model;
+pub mod quiet;
 mod report;
 pub mod stats;
 pub mod tones;
@@ -192,6 +206,10 @@ pub struct ShakerDiagnoseOptions {
     pub reference: Reference,
     /// When to fit `particle-friction`.
     pub friction: FrictionFit,
+    /// Use each full recording's bead-free samples as an internal empty
+    /// reference ([`quiet`]): the sensor chain seen without the granular
+    /// model, to the precision of the sensor noise.
+    pub quiet_intervals: bool,
 }
 
 impl Default for ShakerDiagnoseOptions {
@@ -206,6 +224,7 @@ impl Default for ShakerDiagnoseOptions {
             progress: false,
             reference: Reference::Empty,
             friction: FrictionFit::Auto,
+            quiet_intervals: true,
         }
     }
 }
@@ -358,9 +377,13 @@ pub struct ShakerDiagnosis {
 }
 
 /// A recording after the harmonic analysis.
+#[derive(Clone)]
 struct Prepared {
     name: String,
     empty: bool,
+    /// The bead-free samples of a full recording (an internal empty
+    /// reference: fundamental only).
+    quiet: bool,
     drive_hz: f64,
     amplitude_m: f64,
     gamma: f64,
@@ -429,12 +452,33 @@ pub fn diagnose_shaker(
         )?);
     }
     let _ = drive;
+    // Internal empty references from the full recordings' quiet samples,
+    // after every real recording (the per-recording outputs skip them).
+    let mut quiet_notes = Vec::new();
+    if opts.quiet_intervals {
+        for (p, r) in prepared.clone().iter().zip(recordings) {
+            match quiet_prepared(p, r) {
+                Some((q, frac)) => {
+                    quiet_notes.push(format!(
+                        "{}: {:.0} % of the samples are bead-free and serve as an internal empty reference",
+                        p.name,
+                        100.0 * frac
+                    ));
+                    prepared.push(q);
+                }
+                None => quiet_notes.push(format!(
+                    "{}: too few bead-free samples (or their residual is not white noise) for an internal empty reference",
+                    p.name
+                )),
+            }
+        }
+    }
 
     // Ensembles, one per distinct drive of the full recordings.
     let mut keys: Vec<DriveKey> = Vec::new();
     let mut key_of: Vec<Option<usize>> = Vec::new();
     for p in &prepared {
-        if p.empty {
+        if p.empty || p.quiet {
             key_of.push(None);
             continue;
         }
@@ -546,7 +590,7 @@ pub fn diagnose_shaker(
             Decision::Unexplained
         }
     };
-    let have_full = prepared.iter().any(|p| !p.empty);
+    let have_full = prepared.iter().any(|p| !p.empty && !p.quiet);
     let want_friction = have_full
         && beta0 < FRICTION_BETA_MAX - 0.05
         && match opts.friction {
@@ -684,7 +728,7 @@ pub fn diagnose_shaker(
             extended_model_power_w,
         });
     }
-    let notes = vec![
+    let mut notes = vec![
         match (want_friction, opts.friction) {
             (true, _) => format!(
                 "particle-friction: tangential restitution fitted on ensembles at beta = {:?}",
@@ -700,6 +744,7 @@ pub fn diagnose_shaker(
             "harmonic 1 is fitted; harmonics 2..={k_max} only check the shape (they depend on the granular model)"
         ),
     ];
+    notes.extend(quiet_notes);
     Ok(ShakerDiagnosis {
         baseline,
         discrepancies,
@@ -744,9 +789,13 @@ fn build_obs(setup: &ObsSetup, grid: &[(f64, Vec<Ensemble>)]) -> Vec<Vec<Obs>> {
                         rec: i,
                         w: 2.0 * PI * p.drive_hz,
                         m_decl: setup.m_decl,
-                        m_rigid: if p.empty { setup.m_rigid } else { 0.0 },
+                        m_rigid: if p.empty && !p.quiet {
+                            setup.m_rigid
+                        } else {
+                            0.0
+                        },
                         n_ens,
-                        h: (0..setup.k_max)
+                        h: (0..setup.k_max.min(p.f[s].at.len()))
                             .map(|k| {
                                 let (b_mean, b_cov, b_noise) = match g {
                                     Some(g) => {
@@ -1079,6 +1128,7 @@ fn prepare(
     Ok(Prepared {
         name: r.name.clone(),
         empty,
+        quiet: false,
         drive_hz,
         amplitude_m,
         gamma: amplitude_m * w * w / exp_gravity(exp),
@@ -1095,6 +1145,52 @@ fn prepare(
         accel_gain_decl,
         air_decl,
     })
+}
+
+/// The internal empty reference of a full recording: its force fundamental
+/// over the bead-free samples of every span ([`quiet::quiet_fundamental`]),
+/// with the declared corrections the full recording has; `None` when a span
+/// has too few quiet samples. Also the quiet share of the whole window.
+fn quiet_prepared(p: &Prepared, r: &Recording) -> Option<(Prepared, f64)> {
+    if p.empty {
+        return None;
+    }
+    let fs: Vec<f64> = r
+        .force
+        .values
+        .iter()
+        .map(|v| v / p.force_gain_decl)
+        .collect();
+    let w = 2.0 * PI * p.drive_hz;
+    let mut f = Vec::with_capacity(p.spans.len());
+    let mut a = Vec::with_capacity(p.spans.len());
+    let mut frac = 0.0;
+    for (s, &span) in p.spans.iter().enumerate() {
+        let q = quiet::quiet_fundamental(&fs, p.dt_s, p.drive_hz, span)?;
+        if s == 0 {
+            frac = q.fraction;
+        }
+        let a1 = p.a[s].at[0];
+        let mut f1 = q.f;
+        if p.air_decl != 0.0 {
+            f1 -= a1 * p.air_decl / C::new(0.0, w);
+        }
+        f.push(harmonics::ChannelCoeffs {
+            at: vec![f1],
+            noise_var: vec![q.noise_f],
+        });
+        a.push(harmonics::ChannelCoeffs {
+            at: vec![a1],
+            noise_var: vec![p.a[s].noise_var[0]],
+        });
+    }
+    let mut q = p.clone();
+    q.name = format!("{} (bead-free samples)", p.name);
+    q.empty = true;
+    q.quiet = true;
+    q.f = f;
+    q.a = a;
+    Some((q, frac))
 }
 
 fn exp_gravity(exp: &Experiment) -> f64 {
