@@ -90,7 +90,7 @@ impl Scratch {
             }));
         let mut count = [0usize; RING_BINS];
         for &b in &self.bins {
-            count[b as usize] += 1;
+            count[b as usize % RING_BINS] += 1;
         }
         let mut start = [0usize; RING_BINS];
         let mut acc = 0;
@@ -102,12 +102,20 @@ impl Scratch {
         self.tx.resize(n, 0.0);
         self.ty.resize(n, 0.0);
         self.tv.resize(n, 0.0);
-        for (k, &b) in self.bins.iter().enumerate() {
-            let j = start[b as usize];
-            start[b as usize] += 1;
-            self.tx[j] = self.xs[k];
-            self.ty[j] = self.ys[k];
-            self.tv[j] = self.vs[k];
+        let (xs, ys, vs) = (&self.xs[..n], &self.ys[..n], &self.vs[..n]);
+        let (tx, ty, tv) = (&mut self.tx[..n], &mut self.ty[..n], &mut self.tv[..n]);
+        for (k, &b) in self.bins[..n].iter().enumerate() {
+            let s = &mut start[b as usize % RING_BINS];
+            let j = *s;
+            *s += 1;
+            // SAFETY: k < n (the slices' length), and j < n: the counting
+            // sort's starts plus counts end at n for every bin
+            debug_assert!(j < n);
+            unsafe {
+                *tx.get_unchecked_mut(j) = *xs.get_unchecked(k);
+                *ty.get_unchecked_mut(j) = *ys.get_unchecked(k);
+                *tv.get_unchecked_mut(j) = *vs.get_unchecked(k);
+            }
         }
         std::mem::swap(&mut self.xs, &mut self.tx);
         std::mem::swap(&mut self.ys, &mut self.ty);
@@ -562,6 +570,47 @@ fn normal_body(xs: &[f32], ys: &[f32], vs: &[f32], m: &Model, kh: f32) -> [f64; 
     out
 }
 
+/// [`normal_body`] for pixels off the ramp (flat or out of band), whose
+/// Jacobian row is `[0, 0, 0, 1, e, 0]` with e = 0 or 1: only the entries
+/// (3,3), (3,4), (4,4) of J^T W J, entries 3 and 4 of J^T W r and the band
+/// count are not 0. Returns them in [`normal_body`]'s layout.
+#[inline(always)]
+fn flat_body(xs: &[f32], ys: &[f32], vs: &[f32], m: &Model, kh: f32) -> [f64; 28] {
+    // sums of wt, wt e (= wt e^2), wt rv, wt e rv, inb
+    let mut acc = [[0.0f32; LANES]; 5];
+    for ((x, y), v) in xs
+        .chunks_exact(LANES)
+        .zip(ys.chunks_exact(LANES))
+        .zip(vs.chunks_exact(LANES))
+    {
+        for l in 0..LANES {
+            let (inb, e, _, rv, _, _, _) = pixel(m, x[l], y[l], v[l]);
+            let wt = (kh / rv.abs()).min(1.0) * inb;
+            let we = wt * e;
+            acc[0][l] += wt;
+            acc[1][l] += we;
+            acc[2][l] += wt * rv;
+            acc[3][l] += we * rv;
+            acc[4][l] += inb;
+        }
+    }
+    let sum = |a: &[f32; LANES]| a.iter().map(|&v| v as f64).sum::<f64>();
+    let mut out = [0.0f64; 28];
+    out[15] = sum(&acc[0]);
+    out[16] = sum(&acc[1]);
+    out[18] = out[16];
+    out[24] = sum(&acc[2]);
+    out[25] = sum(&acc[3]);
+    out[27] = sum(&acc[4]);
+    out
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn flat_avx2(xs: &[f32], ys: &[f32], vs: &[f32], m: &Model, kh: f32) -> [f64; 28] {
+    flat_body(xs, ys, vs, m, kh)
+}
+
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn residuals_avx2(xs: &[f32], ys: &[f32], vs: &[f32], m: &Model, keys: &mut [u32]) -> usize {
@@ -588,16 +637,35 @@ fn residuals(sc: &mut Scratch, n: usize, m: &Model, avx2: bool) -> usize {
     residuals_body(xs, ys, vs, m, &mut sc.keys)
 }
 
-/// [`normal_body`] over the first `n` gathered pixels.
-fn normal(sc: &Scratch, n: usize, m: &Model, kh: f32, avx2: bool) -> [f64; 28] {
-    let (xs, ys, vs) = (&sc.xs[..n], &sc.ys[..n], &sc.vs[..n]);
+/// The normal equations over the first `n` gathered pixels: [`normal_body`]
+/// over the first `n_ramp` (which hold every ramp pixel), [`flat_body`] over
+/// the rest (both multiples of [`LANES`]).
+fn normal(sc: &Scratch, n_ramp: usize, n: usize, m: &Model, kh: f32, avx2: bool) -> [f64; 28] {
+    let n_ramp = n_ramp.min(n);
+    let (xs, ys, vs) = (&sc.xs[..n_ramp], &sc.ys[..n_ramp], &sc.vs[..n_ramp]);
+    let (xf, yf, vf) = (&sc.xs[n_ramp..n], &sc.ys[n_ramp..n], &sc.vs[n_ramp..n]);
+    let (mut s, f);
     #[cfg(target_arch = "x86_64")]
     if avx2 {
         // SAFETY: the CPU has AVX2 (checked by the caller via has_avx2)
-        return unsafe { normal_avx2(xs, ys, vs, m, kh) };
+        unsafe {
+            s = normal_avx2(xs, ys, vs, m, kh);
+            f = flat_avx2(xf, yf, vf, m, kh);
+        }
+    } else {
+        s = normal_body(xs, ys, vs, m, kh);
+        f = flat_body(xf, yf, vf, m, kh);
     }
-    let _ = avx2;
-    normal_body(xs, ys, vs, m, kh)
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let _ = avx2;
+        s = normal_body(xs, ys, vs, m, kh);
+        f = flat_body(xf, yf, vf, m, kh);
+    }
+    for (a, b) in s.iter_mut().zip(&f) {
+        *a += b;
+    }
+    s
 }
 
 /// The reference's `refine_disc`, in single precision (see the module docs).
@@ -655,8 +723,10 @@ fn refine_disc(
         // at least t - |centre shift| - |radius change| from the current one:
         // the pixels (sorted by t) beyond band + shift + change carry weight
         // 0 and are skipped (a small allowance covers f32 rounding)
-        let reach = band + ((cx - g0).powi(2) + (cy - g1).powi(2)).sqrt() + (r - g2).abs() + 0.01;
-        let n = sc.prefix_within(reach);
+        let moved = ((cx - g0).powi(2) + (cy - g1).powi(2)).sqrt() + (r - g2).abs() + 0.01;
+        let n = sc.prefix_within(band + moved);
+        // likewise every ramp pixel (|rho - r| < w/2) lies in this prefix
+        let n_ramp = sc.prefix_within(0.5 * wr + moved);
         let m = Model {
             ox: (cx - g0) as f32,
             oy: (cy - g1) as f32,
@@ -676,7 +746,7 @@ fn refine_disc(
             let med = f32::from_bits(select_rank(&mut sc.keys, count / 2)) as f64;
             scale = (1.4826 * med).max(1e-6 * frame.max_level());
         }
-        let s = normal(sc, n, &m, (2.0 * scale) as f32, avx2);
+        let s = normal(sc, n_ramp, n, &m, (2.0 * scale) as f32, avx2);
         if s[27] < 12.0 {
             return None;
         }
