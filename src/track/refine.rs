@@ -46,6 +46,10 @@ struct Scratch {
     vs: Vec<f32>,
     vals: Vec<f64>,
     keys: Vec<u32>,
+    /// Histogram of 8-bit levels, and how many it holds, filled by
+    /// [`gather_levels`] on 8-bit frames instead of `vs`.
+    lhist: Vec<u32>,
+    lcount: usize,
     /// The neighbours whose masks reach the gathered square, and those
     /// reaching the current row.
     neigh: Vec<(f64, f64, f64)>,
@@ -86,7 +90,13 @@ impl Scratch {
         self.bins
             .extend(self.xs.iter().zip(&self.ys).map(|(&x, &y)| {
                 let t = ((x * x + y * y).sqrt() - rf).abs();
-                (t * inv_bin).min(top) as u8
+                // t * inv_bin is finite and >= 0 (offsets are finite), and at
+                // most `top` after min: the truncation the `as` cast would do,
+                // without its saturation checks (which do not vectorise);
+                // a NaN (impossible) is mapped to bin 0 by max
+                let b = (t * inv_bin).max(0.0).min(top);
+                // SAFETY: 0 <= b <= 31, representable as i32
+                (unsafe { b.to_int_unchecked::<i32>() }) as u8
             }));
         let mut count = [0usize; RING_BINS];
         for &b in &self.bins {
@@ -251,30 +261,41 @@ pub(crate) fn refine_all_timed(
     out
 }
 
-/// The reference's median of the levels `vs` (the value of rank len/2),
-/// by counting for 8-bit levels.
-fn level_median(vs: &[f32], vals: &mut Vec<f64>, eight: bool) -> Option<f64> {
-    if vs.is_empty() {
-        return None;
-    }
-    if eight {
-        let mut hist = [0u32; 256];
-        for &v in vs {
-            hist[v as usize & 255] += 1;
-        }
-        let mid = vs.len() / 2;
-        let mut seen = 0usize;
-        for (v, &c) in hist.iter().enumerate() {
-            seen += c as usize;
-            if seen > mid {
-                return Some(v as f64);
+/// The reference's median (the value of rank len/2) of the levels of the
+/// unmasked pixels with `lo <= rho <= hi` from (cx, cy): counted in a
+/// histogram as they are gathered for 8-bit levels, selected for 16-bit.
+#[allow(clippy::too_many_arguments)]
+fn level_median(
+    frame: &GrayFrame,
+    cx: f64,
+    cy: f64,
+    lo: f64,
+    hi: f64,
+    neigh: &[(f64, f64, f64)],
+    sc: &mut Scratch,
+) -> Option<f64> {
+    match &frame.pixels {
+        Pixels::U8(p) => {
+            sc.lhist.clear();
+            sc.lhist.resize(256, 0);
+            sc.lcount = 0;
+            gather_typed::<_, HIST>(p, frame, cx, cy, lo, hi, neigh, sc);
+            let mid = sc.lcount / 2;
+            let mut seen = 0usize;
+            for (v, &c) in sc.lhist.iter().enumerate() {
+                seen += c as usize;
+                if seen > mid {
+                    return Some(v as f64);
+                }
             }
+            None
         }
-        None
-    } else {
-        vals.clear();
-        vals.extend(vs.iter().map(|&v| v as f64));
-        median_of(vals)
+        Pixels::U16(p) => {
+            gather_typed::<_, LEVELS>(p, frame, cx, cy, lo, hi, neigh, sc);
+            sc.vals.clear();
+            sc.vals.extend(sc.vs.iter().map(|&v| v as f64));
+            median_of(&mut sc.vals)
+        }
     }
 }
 
@@ -298,31 +319,20 @@ fn gather(
     sc: &mut Scratch,
 ) {
     match &frame.pixels {
-        Pixels::U8(p) => gather_typed::<_, false>(p, frame, cx, cy, lo, hi, neigh, sc),
-        Pixels::U16(p) => gather_typed::<_, false>(p, frame, cx, cy, lo, hi, neigh, sc),
+        Pixels::U8(p) => gather_typed::<_, FULL>(p, frame, cx, cy, lo, hi, neigh, sc),
+        Pixels::U16(p) => gather_typed::<_, FULL>(p, frame, cx, cy, lo, hi, neigh, sc),
     }
 }
 
-/// [`gather`] of the levels only (`sc.vs`; `sc.xs`, `sc.ys` left empty), for
-/// the medians that start a fit.
-fn gather_levels(
-    frame: &GrayFrame,
-    cx: f64,
-    cy: f64,
-    lo: f64,
-    hi: f64,
-    neigh: &[(f64, f64, f64)],
-    sc: &mut Scratch,
-) {
-    match &frame.pixels {
-        Pixels::U8(p) => gather_typed::<_, true>(p, frame, cx, cy, lo, hi, neigh, sc),
-        Pixels::U16(p) => gather_typed::<_, true>(p, frame, cx, cy, lo, hi, neigh, sc),
-    }
-}
+/// What [`gather_typed`] stores: offsets and levels, levels only (`sc.vs`),
+/// or a histogram of the levels (`sc.lhist`, `sc.lcount`; 8-bit levels).
+const FULL: u8 = 0;
+const LEVELS: u8 = 1;
+const HIST: u8 = 2;
 
 #[allow(clippy::too_many_arguments)]
 #[inline]
-fn gather_typed<T: Copy + Into<f32>, const LEVELS_ONLY: bool>(
+fn gather_typed<T: Copy + Into<f32> + Into<u32>, const MODE: u8>(
     pix: &[T],
     frame: &GrayFrame,
     cx: f64,
@@ -358,6 +368,8 @@ fn gather_typed<T: Copy + Into<f32>, const LEVELS_ONLY: bool>(
         vs,
         neigh,
         row_neigh,
+        lhist,
+        lcount,
         ..
     } = sc;
     for rr in (r0 - k).max(0)..=(r0 + k).min(h - 1) {
@@ -432,19 +444,33 @@ fn gather_typed<T: Copy + Into<f32>, const LEVELS_ONLY: bool>(
                 continue;
             }
             if row_neigh.is_empty() {
-                if !LEVELS_ONLY {
+                let span = &row[s0 as usize..=s1 as usize];
+                if MODE == HIST {
+                    for &v in span {
+                        lhist[Into::<u32>::into(v) as usize & 255] += 1;
+                    }
+                    *lcount += span.len();
+                    continue;
+                }
+                if MODE == FULL {
                     xs.extend((s0..=s1).map(|c| (c as f64 - cx) as f32));
                     ys.extend(std::iter::repeat_n(dy as f32, (s1 - s0 + 1) as usize));
                 }
-                vs.extend(row[s0 as usize..=s1 as usize].iter().map(|&v| v.into()));
+                vs.extend(span.iter().map(|&v| Into::<f32>::into(v)));
             } else {
                 for c in s0..=s1 {
                     if !masked(c as f64, rr as f64, row_neigh) {
-                        if !LEVELS_ONLY {
+                        let v = row[c as usize];
+                        if MODE == HIST {
+                            lhist[Into::<u32>::into(v) as usize & 255] += 1;
+                            *lcount += 1;
+                            continue;
+                        }
+                        if MODE == FULL {
                             xs.push((c as f64 - cx) as f32);
                             ys.push(dy as f32);
                         }
-                        vs.push(row[c as usize].into());
+                        vs.push(v.into());
                     }
                 }
             }
@@ -487,7 +513,7 @@ fn pixel(m: &Model, x: f32, y: f32, v: f32) -> (f32, f32, f32, f32, f32, f32, f3
 /// others, which sort last); returns the number of band pixels.
 #[inline(always)]
 fn residuals_body(xs: &[f32], ys: &[f32], vs: &[f32], m: &Model, keys: &mut [u32]) -> usize {
-    let mut cnt = [0u32; LANES];
+    let mut cnt = [0.0f32; LANES];
     for (((x, y), v), k) in xs
         .chunks_exact(LANES)
         .zip(ys.chunks_exact(LANES))
@@ -501,10 +527,11 @@ fn residuals_body(xs: &[f32], ys: &[f32], vs: &[f32], m: &Model, keys: &mut [u32
             } else {
                 f32::INFINITY.to_bits()
             };
-            cnt[l] += inb as u32;
+            // exact: counts stay far below 2^24
+            cnt[l] += inb;
         }
     }
-    cnt.iter().sum::<u32>() as usize
+    cnt.iter().sum::<f32>() as usize
 }
 
 /// The value of rank `k` (0-based) among `keys`, the bit patterns of
@@ -512,20 +539,31 @@ fn residuals_body(xs: &[f32], ys: &[f32], vs: &[f32], m: &Model, keys: &mut [u32
 /// over the top 10 value bits finds the bucket that holds rank `k`, and a
 /// selection among that bucket's few keys the value. `keys` is consumed.
 fn select_rank(keys: &mut Vec<u32>, k: usize) -> u32 {
-    const SHIFT: u32 = 21; // non-negative f32 bits are below 2^31
-    let mut hist = [0u32; 1 << (31 - SHIFT)];
+    // buckets of 1/8 octave (the exponent and 3 mantissa bits) over the 16
+    // octaves from 1/8 up, where |residuals| in grey levels lie; smaller and
+    // larger values count in the first and last bucket, and a rank that falls
+    // in either is selected among all keys instead
+    const SHIFT: u32 = 20;
+    const NB: usize = 128;
+    const BASE: u32 = 0x3e00_0000 >> SHIFT; // 0.125f32
+    let mut hist = [0u32; NB];
     for &v in keys.iter() {
-        hist[(v >> SHIFT) as usize] += 1;
+        let b = (v >> SHIFT).saturating_sub(BASE).min(NB as u32 - 1);
+        hist[b as usize] += 1;
     }
-    let (mut below, mut bucket) = (0usize, 0u32);
+    let (mut below, mut bucket) = (0usize, 0usize);
     for (b, &c) in hist.iter().enumerate() {
         if below + c as usize > k {
-            bucket = b as u32;
+            bucket = b;
             break;
         }
         below += c as usize;
     }
-    keys.retain(|&v| v >> SHIFT == bucket);
+    if bucket == 0 || bucket == NB - 1 {
+        return *keys.select_nth_unstable(k).1;
+    }
+    let want = bucket as u32 + BASE;
+    keys.retain(|&v| v >> SHIFT == want);
     *keys.select_nth_unstable(k - below).1
 }
 
@@ -683,12 +721,9 @@ fn refine_disc(
     } else {
         1.0
     };
-    let eight = matches!(frame.pixels, Pixels::U8(_));
     // initial levels: medians outside and inside the rim
-    gather_levels(frame, cx, cy, r + 1.5, r + 3.0, neigh, sc);
-    let mut bg = level_median(&sc.vs, &mut sc.vals, eight)?;
-    gather_levels(frame, cx, cy, 0.0, (r - 1.5).max(0.8), neigh, sc);
-    let inner = level_median(&sc.vs, &mut sc.vals, eight)?;
+    let mut bg = level_median(frame, cx, cy, r + 1.5, r + 3.0, neigh, sc)?;
+    let inner = level_median(frame, cx, cy, 0.0, (r - 1.5).max(0.8), neigh, sc)?;
     let mut amp = inner - bg;
     if amp * sign <= 0.0 {
         return None;
@@ -841,11 +876,13 @@ mod tests {
     fn select_rank_equals_sorting() {
         let mut rng = ChaCha8Rng::seed_from_u64(3);
         for n in [1usize, 2, 7, 100, 1000] {
-            for kind in 0..3 {
+            for kind in 0..4 {
                 let vals: Vec<f32> = (0..n)
                     .map(|_| match kind {
                         0 => rng.random_range(0.0..300.0f32),
                         1 => rng.random_range(0..4) as f32 * 0.5,
+                        // below, in and above the histogram's window
+                        3 => 10f32.powf(rng.random_range(-6.0..6.0f32)),
                         _ => {
                             if rng.random_bool(0.3) {
                                 f32::INFINITY
