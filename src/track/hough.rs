@@ -558,7 +558,8 @@ fn vote(
         let (gx, gy) = (e.gx as f32, e.gy as f32);
         let inv = 1.0 / (gx * gx + gy * gy).sqrt();
         let (nx, ny) = (sign * gx * inv, sign * gy * inv);
-        let (x, y) = (e.x as f32, e.y as f32);
+        // through i32 (columns and rows fit it): u32 -> f32 does not vectorise
+        let (x, y) = (e.x as i32 as f32, e.y as i32 as f32);
         for &r in radii {
             // floor(v) >= 0 iff v >= 0, floor(v) < w iff v < w (w whole), and
             // for v >= 0 truncation is floor: the cell of the reference's
@@ -566,7 +567,16 @@ fn vote(
             let vx = x + r * nx + 0.5;
             let vy = y + r * ny + 0.5;
             if vx >= 0.0 && vy >= 0.0 && vx < wf && vy < hf {
-                let i = vy as usize * w + vx as usize;
+                // SAFETY: 0 <= vx < w and 0 <= vy < h (finite, and w, h fit
+                // i32 for the frame to fit memory as one Vec of levels):
+                // truncation without the saturating cast's checks
+                let (ix, iy) = unsafe {
+                    (
+                        vx.to_int_unchecked::<i32>() as usize,
+                        vy.to_int_unchecked::<i32>() as usize,
+                    )
+                };
+                let i = iy * w + ix;
                 let v = acc[i].saturating_add(1);
                 acc[i] = v;
                 if v == cell_min {
@@ -656,7 +666,8 @@ fn nms(cands: Vec<(u32, usize)>, w: usize, min_dist: f64, polarity: Polarity) ->
     let mut grid: CellMap<(i64, i64), Vec<usize>> = CellMap::default();
     for (s, i) in cands {
         let (x, y) = ((i % w) as f64, (i / w) as f64);
-        let (gx, gy) = ((x / cell).floor() as i64, (y / cell).floor() as i64);
+        // x, y >= 0: truncation is floor (and no library call)
+        let (gx, gy) = ((x / cell) as i64, (y / cell) as i64);
         let mut free = true;
         'outer: for bx in gx - 1..=gx + 1 {
             for by in gy - 1..=gy + 1 {

@@ -387,14 +387,17 @@ fn gather_typed<T: Copy + Into<f32> + Into<u32>, const MODE: u8>(
             continue;
         }
         let s = (hi2 - dy * dy).max(0.0).sqrt();
-        let mut a = ((cx - s).ceil() as i64).min(cm);
+        // the guesses need not be rounded the right way (a truncating cast
+        // is cheaper than ceil/floor, which are library calls here): the
+        // loops move each end to the exact column
+        let mut a = ((cx - s) as i64).min(cm);
         while d2(a) > hi2 {
             a += 1;
         }
         while d2(a - 1) <= hi2 {
             a -= 1;
         }
-        let mut b = ((cx + s).floor() as i64).max(cm);
+        let mut b = ((cx + s) as i64).max(cm);
         while d2(b) > hi2 {
             b -= 1;
         }
@@ -408,14 +411,14 @@ fn gather_typed<T: Copy + Into<f32> + Into<u32>, const MODE: u8>(
         // the hole: columns with d2 < lo2, an interval around cm or empty
         let (ha, hb) = if d2(cm) < lo2 {
             let t = (lo2 - dy * dy).max(0.0).sqrt();
-            let mut ha = ((cx - t).floor() as i64).min(cm);
+            let mut ha = ((cx - t) as i64).min(cm);
             while d2(ha) >= lo2 {
                 ha += 1;
             }
             while d2(ha - 1) < lo2 {
                 ha -= 1;
             }
-            let mut hb = ((cx + t).ceil() as i64).max(cm);
+            let mut hb = ((cx + t) as i64).max(cm);
             while d2(hb) >= lo2 {
                 hb -= 1;
             }
@@ -453,7 +456,9 @@ fn gather_typed<T: Copy + Into<f32> + Into<u32>, const MODE: u8>(
                     continue;
                 }
                 if MODE == FULL {
-                    xs.extend((s0..=s1).map(|c| (c as f64 - cx) as f32));
+                    // an exclusive range: inclusive ones do not vectorise
+                    let x0 = (s0 as f64 - cx) as f32;
+                    xs.extend((0..(s1 - s0 + 1) as i32).map(|k| x0 + k as f32));
                     ys.extend(std::iter::repeat_n(dy as f32, (s1 - s0 + 1) as usize));
                 }
                 vs.extend(span.iter().map(|&v| Into::<f32>::into(v)));
@@ -563,7 +568,15 @@ fn select_rank(keys: &mut Vec<u32>, k: usize) -> u32 {
         return *keys.select_nth_unstable(k).1;
     }
     let want = bucket as u32 + BASE;
-    keys.retain(|&v| v >> SHIFT == want);
+    // keep the bucket's keys (a branch-free compaction)
+    let mut m = 0;
+    #[allow(clippy::needless_range_loop)] // reads at i, writes at m <= i
+    for i in 0..keys.len() {
+        let v = keys[i];
+        keys[m] = v;
+        m += (v >> SHIFT == want) as usize;
+    }
+    keys.truncate(m);
     *keys.select_nth_unstable(k - below).1
 }
 
