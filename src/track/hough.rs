@@ -630,7 +630,9 @@ fn find_peaks_seeded(
     seen: &mut [bool],
 ) -> Vec<Peak> {
     let mut touched: Vec<usize> = Vec::new();
-    let mut cands: Vec<(u32, usize)> = Vec::new();
+    // (u32::MAX - sum) << 32 | index: ascending order is strongest first,
+    // ties by raster index, and u64 keys sort faster than pairs
+    let mut cands: Vec<u64> = Vec::new();
     for &i in seeds {
         let (r, c) = (i as usize / w, i as usize % w);
         for rr in r.saturating_sub(1)..=(r + 1).min(h - 1) {
@@ -641,7 +643,7 @@ fn find_peaks_seeded(
                     touched.push(i);
                     let s = sum3(acc, w, h, cc, rr);
                     if s >= min_votes {
-                        cands.push((s, i));
+                        cands.push(((u32::MAX - s) as u64) << 32 | i as u64);
                     }
                 }
             }
@@ -652,14 +654,69 @@ fn find_peaks_seeded(
     }
     // strongest first; ties by raster index so the order is deterministic
     // (and independent of the order of the seeds)
-    cands.sort_unstable_by(|a, b| b.0.cmp(&a.0).then(a.1.cmp(&b.1)));
+    cands.sort_unstable();
+    let cands = cands
+        .into_iter()
+        .map(|k| (u32::MAX - (k >> 32) as u32, (k & 0xffff_ffff) as usize))
+        .collect();
     nms(cands, w, min_dist, polarity)
+}
+
+/// [`nms_hashed`], with the accepted peaks in a flat grid of `min_dist`
+/// cells (a head per cell, a chain through the peaks) where that grid is
+/// small, as it is unless `min_dist` is tiny against the frame: no hashing.
+/// The same candidates are tested against the same accepted peaks in the
+/// same order, so the result is the same.
+fn nms(cands: Vec<(u32, usize)>, w: usize, min_dist: f64, polarity: Polarity) -> Vec<Peak> {
+    let cell = min_dist.max(1.0);
+    let rows = cands.iter().map(|c| c.1 / w.max(1)).max().unwrap_or(0) + 1;
+    // cells, with a border of one all round so the 3x3 look-up needs no checks
+    let gw = (w as f64 / cell) as usize + 3;
+    let gh = (rows as f64 / cell) as usize + 3;
+    if w == 0 || gw.saturating_mul(gh) > 1 << 16 {
+        return nms_hashed(cands, w, min_dist, polarity);
+    }
+    const NONE: u32 = u32::MAX;
+    let mut head = vec![NONE; gw * gh];
+    let mut next: Vec<u32> = Vec::new();
+    let mut out: Vec<Peak> = Vec::new();
+    let d2 = min_dist * min_dist;
+    for (s, i) in cands {
+        let (x, y) = ((i % w) as f64, (i / w) as f64);
+        let (gx, gy) = ((x / cell) as usize + 1, (y / cell) as usize + 1);
+        let mut free = true;
+        'outer: for by in gy - 1..=gy + 1 {
+            for bx in gx - 1..=gx + 1 {
+                let mut k = head[by * gw + bx];
+                while k != NONE {
+                    let p = &out[k as usize];
+                    if (p.x - x).powi(2) + (p.y - y).powi(2) < d2 {
+                        free = false;
+                        break 'outer;
+                    }
+                    k = next[k as usize];
+                }
+            }
+        }
+        if free {
+            let c = gy * gw + gx;
+            next.push(head[c]);
+            head[c] = out.len() as u32;
+            out.push(Peak {
+                x,
+                y,
+                votes: s,
+                polarity,
+            });
+        }
+    }
+    out
 }
 
 /// Greedy non-maximum suppression of candidates sorted strongest first;
 /// accepted peaks are bucketed in a grid of `min_dist` cells so each test
 /// looks at the 3x3 buckets around it only.
-fn nms(cands: Vec<(u32, usize)>, w: usize, min_dist: f64, polarity: Polarity) -> Vec<Peak> {
+fn nms_hashed(cands: Vec<(u32, usize)>, w: usize, min_dist: f64, polarity: Polarity) -> Vec<Peak> {
     let mut out: Vec<Peak> = Vec::new();
     let d2 = min_dist * min_dist;
     let cell = min_dist.max(1.0);
@@ -1381,7 +1438,7 @@ pub fn reference_accumulator(
     }
     cands.sort_by(|a, b| b.0.cmp(&a.0).then(a.1.cmp(&b.1)));
     let md = opts.min_distance_px.unwrap_or(0.75 * opts.radius_min_px);
-    let peaks = nms(cands, w, md, polarity)
+    let peaks = nms_hashed(cands, w, md, polarity)
         .into_iter()
         .map(|p| (p.x, p.y, p.votes))
         .collect();

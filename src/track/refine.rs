@@ -552,9 +552,15 @@ fn select_rank(keys: &mut Vec<u32>, k: usize) -> u32 {
     const NB: usize = 128;
     const BASE: u32 = 0x3e00_0000 >> SHIFT; // 0.125f32
     let mut hist = [0u32; NB];
-    for &v in keys.iter() {
-        let b = (v >> SHIFT).saturating_sub(BASE).min(NB as u32 - 1);
-        hist[b as usize] += 1;
+    // bucket numbers a chunk at a time (a loop that vectorises), then counted
+    let mut idx = [0u8; 256];
+    for chunk in keys.chunks(256) {
+        for (o, &v) in idx.iter_mut().zip(chunk) {
+            *o = ((v >> SHIFT).max(BASE) - BASE).min(NB as u32 - 1) as u8;
+        }
+        for &b in &idx[..chunk.len()] {
+            hist[b as usize % NB] += 1;
+        }
     }
     let (mut below, mut bucket) = (0usize, 0usize);
     for (b, &c) in hist.iter().enumerate() {
@@ -568,15 +574,7 @@ fn select_rank(keys: &mut Vec<u32>, k: usize) -> u32 {
         return *keys.select_nth_unstable(k).1;
     }
     let want = bucket as u32 + BASE;
-    // keep the bucket's keys (a branch-free compaction)
-    let mut m = 0;
-    #[allow(clippy::needless_range_loop)] // reads at i, writes at m <= i
-    for i in 0..keys.len() {
-        let v = keys[i];
-        keys[m] = v;
-        m += (v >> SHIFT == want) as usize;
-    }
-    keys.truncate(m);
+    keys.retain(|&v| v >> SHIFT == want);
     *keys.select_nth_unstable(k - below).1
 }
 
