@@ -245,6 +245,7 @@ fn sobel_noise<T: Level>(px: &[T], w: usize, h: usize) -> f64 {
     // |gx| <= 4 * max level; 8-bit levels count in a small table at once
     let mut hist: Vec<u32> = vec![0; if T::NARROW { 4 * 255 + 1 } else { 0 }];
     let mut vals: Vec<i32> = Vec::new();
+    let mut row_abs: Vec<u16> = Vec::new();
     let mut n = 0usize;
     let mut r = 1;
     while r + 1 < h {
@@ -253,12 +254,21 @@ fn sobel_noise<T: Level>(px: &[T], w: usize, h: usize) -> f64 {
             &px[r * w..(r + 1) * w],
             &px[(r + 1) * w..(r + 2) * w],
         );
-        for c in 1..w - 1 {
-            let gx = (up[c + 1].i() + 2 * mid[c + 1].i() + dn[c + 1].i())
-                - (up[c - 1].i() + 2 * mid[c - 1].i() + dn[c - 1].i());
-            if T::NARROW {
-                hist[gx.unsigned_abs() as usize] += 1;
-            } else {
+        if T::NARROW {
+            // |gx| of the row in a loop that vectorises, then counted
+            row_abs.clear();
+            row_abs.extend((1..w - 1).map(|c| {
+                let gx = (up[c + 1].i() + 2 * mid[c + 1].i() + dn[c + 1].i())
+                    - (up[c - 1].i() + 2 * mid[c - 1].i() + dn[c - 1].i());
+                gx.unsigned_abs() as u16
+            }));
+            for &g in &row_abs {
+                hist[g as usize] += 1;
+            }
+        } else {
+            for c in 1..w - 1 {
+                let gx = (up[c + 1].i() + 2 * mid[c + 1].i() + dn[c + 1].i())
+                    - (up[c - 1].i() + 2 * mid[c - 1].i() + dn[c - 1].i());
                 vals.push(gx.abs());
             }
         }
@@ -553,34 +563,90 @@ fn vote(
     cell_min: u16,
     seeds: &mut Vec<u32>,
 ) {
+    #[cfg(target_arch = "x86_64")]
+    if has_avx2() {
+        // SAFETY: the CPU has AVX2
+        return unsafe { vote_avx2(edges, w, h, radii, sign, acc, cell_min, seeds) };
+    }
+    vote_body(edges, w, h, radii, sign, acc, cell_min, seeds)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn vote_avx2(
+    edges: &[Edge],
+    w: usize,
+    h: usize,
+    radii: &[f32],
+    sign: f32,
+    acc: &mut [u16],
+    cell_min: u16,
+    seeds: &mut Vec<u32>,
+) {
+    vote_body(edges, w, h, radii, sign, acc, cell_min, seeds)
+}
+
+/// [`vote`], compiled with and without AVX2 (the same arithmetic).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn vote_body(
+    edges: &[Edge],
+    w: usize,
+    h: usize,
+    radii: &[f32],
+    sign: f32,
+    acc: &mut [u16],
+    cell_min: u16,
+    seeds: &mut Vec<u32>,
+) {
+    // a chunk of edges at a time: their unit normals and then, per radius,
+    // their cells (loops without stores to the map, which vectorise), then
+    // the counts. The same f32 arithmetic as one edge at a time, and the
+    // counts and seeds do not depend on the order of the votes
+    const CH: usize = 64;
     let (wf, hf) = (w as f32, h as f32);
-    for e in edges {
-        let (gx, gy) = (e.gx as f32, e.gy as f32);
-        let inv = 1.0 / (gx * gx + gy * gy).sqrt();
-        let (nx, ny) = (sign * gx * inv, sign * gy * inv);
-        // through i32 (columns and rows fit it): u32 -> f32 does not vectorise
-        let (x, y) = (e.x as i32 as f32, e.y as i32 as f32);
+    let (mut px, mut py) = ([0.0f32; CH], [0.0f32; CH]);
+    let (mut nx, mut ny) = ([0.0f32; CH], [0.0f32; CH]);
+    let mut cell = [0u32; CH];
+    const OUT: u32 = u32::MAX;
+    for chunk in edges.chunks(CH) {
+        let n = chunk.len();
+        for (k, e) in chunk.iter().enumerate() {
+            let (gx, gy) = (e.gx as f32, e.gy as f32);
+            let inv = 1.0 / (gx * gx + gy * gy).sqrt();
+            nx[k] = sign * gx * inv;
+            ny[k] = sign * gy * inv;
+            // through i32 (columns and rows fit it): u32 -> f32 does not vectorise
+            px[k] = e.x as i32 as f32;
+            py[k] = e.y as i32 as f32;
+        }
         for &r in radii {
-            // floor(v) >= 0 iff v >= 0, floor(v) < w iff v < w (w whole), and
-            // for v >= 0 truncation is floor: the cell of the reference's
-            // floor() without a libm call
-            let vx = x + r * nx + 0.5;
-            let vy = y + r * ny + 0.5;
-            if vx >= 0.0 && vy >= 0.0 && vx < wf && vy < hf {
-                // SAFETY: 0 <= vx < w and 0 <= vy < h (finite, and w, h fit
-                // i32 for the frame to fit memory as one Vec of levels):
-                // truncation without the saturating cast's checks
-                let (ix, iy) = unsafe {
-                    (
-                        vx.to_int_unchecked::<i32>() as usize,
-                        vy.to_int_unchecked::<i32>() as usize,
-                    )
-                };
-                let i = iy * w + ix;
-                let v = acc[i].saturating_add(1);
-                acc[i] = v;
-                if v == cell_min {
-                    seeds.push(i as u32);
+            for k in 0..n {
+                // floor(v) >= 0 iff v >= 0, floor(v) < w iff v < w (w whole), and
+                // for v >= 0 truncation is floor: the cell of the reference's
+                // floor() without a libm call
+                let vx = px[k] + r * nx[k] + 0.5;
+                let vy = py[k] + r * ny[k] + 0.5;
+                let inside = vx >= 0.0 && vy >= 0.0 && vx < wf && vy < hf;
+                // clamped into the frame (which changes only cells outside
+                // it, dropped below) and so in i32 range
+                let (cx, cy) = (vx.max(0.0).min(wf - 1.0), vy.max(0.0).min(hf - 1.0));
+                // SAFETY: 0 <= cx < w and 0 <= cy < h, which fit i32 (w * h
+                // fits u32, as the seeds' cell numbers assume)
+                let (ix, iy) =
+                    unsafe { (cx.to_int_unchecked::<i32>(), cy.to_int_unchecked::<i32>()) };
+                let i = iy as u32 * w as u32 + ix as u32;
+                cell[k] = if inside { i } else { OUT };
+            }
+            for &i in &cell[..n] {
+                if i != OUT {
+                    let i = i as usize;
+                    let v = acc[i].saturating_add(1);
+                    acc[i] = v;
+                    if v == cell_min {
+                        seeds.push(i as u32);
+                    }
                 }
             }
         }
