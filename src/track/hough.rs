@@ -194,6 +194,34 @@ pub(crate) struct EdgeMap {
     pub row_start: Vec<usize>,
 }
 
+thread_local! {
+    /// The edge list of the thread's last frame, whose memory the next frame
+    /// reuses: a fresh list of some 10^5 edges costs page faults and copies
+    /// as it grows (measured with the vote map's reuse in mind).
+    static EDGE_POOL: std::cell::RefCell<Vec<Edge>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// An empty edge list with room for `cap` edges, from the thread's pool.
+fn edge_buffer(cap: usize) -> Vec<Edge> {
+    let mut v = EDGE_POOL.with(|p| p.take());
+    v.clear();
+    v.reserve(cap);
+    v
+}
+
+impl Drop for EdgeMap {
+    fn drop(&mut self) {
+        let v = std::mem::take(&mut self.edges);
+        // keep the larger of the two lists' memory
+        EDGE_POOL.with(|p| {
+            let mut p = p.borrow_mut();
+            if v.capacity() > p.capacity() {
+                *p = v;
+            }
+        });
+    }
+}
+
 trait Level: Copy + Send + Sync {
     /// 8-bit levels: squared Sobel magnitudes fit in i32 (at most 2 x 1020^2).
     const NARROW: bool;
@@ -301,7 +329,7 @@ fn sobel_noise<T: Level>(px: &[T], w: usize, h: usize) -> f64 {
 fn edge_map_typed<T: Level>(px: &[T], w: usize, h: usize, thr_raw: f64) -> EdgeMap {
     let thr2 = (thr_raw * thr_raw).min(i64::MAX as f64) as i64;
     let thr2_32 = thr2.min(i32::MAX as i64) as i32;
-    let mut edges = Vec::new();
+    let mut edges = edge_buffer(0);
     let mut row_start = vec![0usize; h + 1];
     let (mut gx, mut gy) = (vec![0i32; w], vec![0i32; w]);
     let mut hot = vec![false; w];
@@ -354,7 +382,7 @@ fn edge_map_typed<T: Level>(px: &[T], w: usize, h: usize, thr_raw: f64) -> EdgeM
 #[inline(always)]
 fn edge_map_u8_body(px: &[u8], w: usize, h: usize, thr_raw: f64) -> EdgeMap {
     let thr2 = (thr_raw * thr_raw).min(i32::MAX as f64) as i32;
-    let mut edges = Vec::with_capacity(w * h / 32);
+    let mut edges = edge_buffer(w * h / 32);
     let mut row_start = vec![0usize; h + 1];
     let (mut gx, mut gy) = (vec![0i16; w], vec![0i16; w]);
     let mut hot = vec![0u8; w];
@@ -414,7 +442,7 @@ fn edge_map_u8_body(px: &[u8], w: usize, h: usize, thr_raw: f64) -> EdgeMap {
 unsafe fn edge_map_u8_avx2(px: &[u8], w: usize, h: usize, thr_raw: f64) -> EdgeMap {
     use std::arch::x86_64::*;
     let thr2 = (thr_raw * thr_raw).min(i32::MAX as f64) as i32;
-    let mut edges = Vec::with_capacity(w * h / 32);
+    let mut edges = edge_buffer(w * h / 32);
     let mut row_start = vec![0usize; h + 1];
     let tv = _mm256_set1_epi32(thr2);
     let mut gxs = [0i16; 16];
