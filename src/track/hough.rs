@@ -1281,7 +1281,7 @@ pub(crate) fn refine_all_reference(
 }
 
 /// Unmasked pixels (x, y, level) with `lo <= rho <= hi` from (cx, cy).
-fn gather_reference(
+pub(crate) fn gather_reference(
     frame: &GrayFrame,
     cx: f64,
     cy: f64,

@@ -850,7 +850,7 @@ fn refine_disc(
 
 #[cfg(test)]
 mod tests {
-    use super::super::hough::{coarse_circles, refine_all_reference};
+    use super::super::hough::{coarse_circles, gather_reference, refine_all_reference};
     use super::*;
     use crate::render::frames::{render_frame, Disc, FrameOptions, Scene};
     use rand::{Rng, SeedableRng};
@@ -879,6 +879,55 @@ mod tests {
             discs: v,
             outline: None,
         }
+    }
+
+    /// The gathered pixels (each row's ends found from square-root guesses,
+    /// then the mask tested) are exactly the reference's, which tests every
+    /// pixel, and so are the 8-bit level medians, for random centres,
+    /// annuli and neighbours (the frame's edges included).
+    #[test]
+    fn gather_equals_reference() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let s = scene(&mut rng, 96, 10.0, 3, 0.0, 0.0);
+        let fo = FrameOptions {
+            noise_sigma: 4.0,
+            ..Default::default()
+        };
+        let f = render_frame(&s, &fo, 1).unwrap();
+        let mut sc = Scratch::default();
+        let mut refp = Vec::new();
+        let mut masked_rows = 0;
+        for _ in 0..400 {
+            let (cx, cy) = (rng.random_range(0.0..96.0), rng.random_range(0.0..96.0));
+            let lo = if rng.random_bool(0.3) {
+                0.0
+            } else {
+                rng.random_range(0.0..14.0)
+            };
+            let hi = lo + rng.random_range(0.5..9.0);
+            let neigh: Vec<(f64, f64, f64)> = (0..rng.random_range(0..4))
+                .map(|_| {
+                    (
+                        cx + rng.random_range(-25.0..25.0),
+                        cy + rng.random_range(-25.0..25.0),
+                        rng.random_range(2.0..15.0),
+                    )
+                })
+                .collect();
+            gather(&f, cx, cy, lo, hi, &neigh, &mut sc);
+            gather_reference(&f, cx, cy, lo, hi, &neigh, &mut refp);
+            assert_eq!(sc.xs.len(), refp.len(), "({cx}, {cy}) {lo}..{hi} {neigh:?}");
+            for (k, p) in refp.iter().enumerate() {
+                assert!((sc.xs[k] as f64 + cx - p.0).abs() < 1e-4, "{k}");
+                assert!((sc.ys[k] as f64 + cy - p.1).abs() < 1e-4, "{k}");
+                assert_eq!(sc.vs[k] as f64, p.2, "{k}");
+            }
+            let med = level_median(&f, cx, cy, lo, hi, &neigh, &mut sc);
+            let mut v: Vec<f64> = refp.iter().map(|p| p.2).collect();
+            assert_eq!(med, median_of(&mut v));
+            masked_rows += (!neigh.is_empty() && !refp.is_empty()) as usize;
+        }
+        assert!(masked_rows > 100, "{masked_rows}");
     }
 
     /// The bucketed rank selection equals sorting, on random, tied,
