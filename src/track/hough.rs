@@ -194,6 +194,34 @@ pub(crate) struct EdgeMap {
     pub row_start: Vec<usize>,
 }
 
+thread_local! {
+    /// The edge list of the thread's last frame, whose memory the next frame
+    /// reuses: a fresh list of some 10^5 edges costs page faults and copies
+    /// as it grows (measured with the vote map's reuse in mind).
+    static EDGE_POOL: std::cell::RefCell<Vec<Edge>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// An empty edge list with room for `cap` edges, from the thread's pool.
+fn edge_buffer(cap: usize) -> Vec<Edge> {
+    let mut v = EDGE_POOL.with(|p| p.take());
+    v.clear();
+    v.reserve(cap);
+    v
+}
+
+impl Drop for EdgeMap {
+    fn drop(&mut self) {
+        let v = std::mem::take(&mut self.edges);
+        // keep the larger of the two lists' memory
+        EDGE_POOL.with(|p| {
+            let mut p = p.borrow_mut();
+            if v.capacity() > p.capacity() {
+                *p = v;
+            }
+        });
+    }
+}
+
 trait Level: Copy + Send + Sync {
     /// 8-bit levels: squared Sobel magnitudes fit in i32 (at most 2 x 1020^2).
     const NARROW: bool;
@@ -245,6 +273,7 @@ fn sobel_noise<T: Level>(px: &[T], w: usize, h: usize) -> f64 {
     // |gx| <= 4 * max level; 8-bit levels count in a small table at once
     let mut hist: Vec<u32> = vec![0; if T::NARROW { 4 * 255 + 1 } else { 0 }];
     let mut vals: Vec<i32> = Vec::new();
+    let mut row_abs: Vec<u16> = Vec::new();
     let mut n = 0usize;
     let mut r = 1;
     while r + 1 < h {
@@ -253,12 +282,21 @@ fn sobel_noise<T: Level>(px: &[T], w: usize, h: usize) -> f64 {
             &px[r * w..(r + 1) * w],
             &px[(r + 1) * w..(r + 2) * w],
         );
-        for c in 1..w - 1 {
-            let gx = (up[c + 1].i() + 2 * mid[c + 1].i() + dn[c + 1].i())
-                - (up[c - 1].i() + 2 * mid[c - 1].i() + dn[c - 1].i());
-            if T::NARROW {
-                hist[gx.unsigned_abs() as usize] += 1;
-            } else {
+        if T::NARROW {
+            // |gx| of the row in a loop that vectorises, then counted
+            row_abs.clear();
+            row_abs.extend((1..w - 1).map(|c| {
+                let gx = (up[c + 1].i() + 2 * mid[c + 1].i() + dn[c + 1].i())
+                    - (up[c - 1].i() + 2 * mid[c - 1].i() + dn[c - 1].i());
+                gx.unsigned_abs() as u16
+            }));
+            for &g in &row_abs {
+                hist[g as usize] += 1;
+            }
+        } else {
+            for c in 1..w - 1 {
+                let gx = (up[c + 1].i() + 2 * mid[c + 1].i() + dn[c + 1].i())
+                    - (up[c - 1].i() + 2 * mid[c - 1].i() + dn[c - 1].i());
                 vals.push(gx.abs());
             }
         }
@@ -291,7 +329,7 @@ fn sobel_noise<T: Level>(px: &[T], w: usize, h: usize) -> f64 {
 fn edge_map_typed<T: Level>(px: &[T], w: usize, h: usize, thr_raw: f64) -> EdgeMap {
     let thr2 = (thr_raw * thr_raw).min(i64::MAX as f64) as i64;
     let thr2_32 = thr2.min(i32::MAX as i64) as i32;
-    let mut edges = Vec::new();
+    let mut edges = edge_buffer(0);
     let mut row_start = vec![0usize; h + 1];
     let (mut gx, mut gy) = (vec![0i32; w], vec![0i32; w]);
     let mut hot = vec![false; w];
@@ -344,7 +382,7 @@ fn edge_map_typed<T: Level>(px: &[T], w: usize, h: usize, thr_raw: f64) -> EdgeM
 #[inline(always)]
 fn edge_map_u8_body(px: &[u8], w: usize, h: usize, thr_raw: f64) -> EdgeMap {
     let thr2 = (thr_raw * thr_raw).min(i32::MAX as f64) as i32;
-    let mut edges = Vec::with_capacity(w * h / 32);
+    let mut edges = edge_buffer(w * h / 32);
     let mut row_start = vec![0usize; h + 1];
     let (mut gx, mut gy) = (vec![0i16; w], vec![0i16; w]);
     let mut hot = vec![0u8; w];
@@ -404,7 +442,7 @@ fn edge_map_u8_body(px: &[u8], w: usize, h: usize, thr_raw: f64) -> EdgeMap {
 unsafe fn edge_map_u8_avx2(px: &[u8], w: usize, h: usize, thr_raw: f64) -> EdgeMap {
     use std::arch::x86_64::*;
     let thr2 = (thr_raw * thr_raw).min(i32::MAX as f64) as i32;
-    let mut edges = Vec::with_capacity(w * h / 32);
+    let mut edges = edge_buffer(w * h / 32);
     let mut row_start = vec![0usize; h + 1];
     let tv = _mm256_set1_epi32(thr2);
     let mut gxs = [0i16; 16];
@@ -553,24 +591,90 @@ fn vote(
     cell_min: u16,
     seeds: &mut Vec<u32>,
 ) {
+    #[cfg(target_arch = "x86_64")]
+    if has_avx2() {
+        // SAFETY: the CPU has AVX2
+        return unsafe { vote_avx2(edges, w, h, radii, sign, acc, cell_min, seeds) };
+    }
+    vote_body(edges, w, h, radii, sign, acc, cell_min, seeds)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn vote_avx2(
+    edges: &[Edge],
+    w: usize,
+    h: usize,
+    radii: &[f32],
+    sign: f32,
+    acc: &mut [u16],
+    cell_min: u16,
+    seeds: &mut Vec<u32>,
+) {
+    vote_body(edges, w, h, radii, sign, acc, cell_min, seeds)
+}
+
+/// [`vote`], compiled with and without AVX2 (the same arithmetic).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn vote_body(
+    edges: &[Edge],
+    w: usize,
+    h: usize,
+    radii: &[f32],
+    sign: f32,
+    acc: &mut [u16],
+    cell_min: u16,
+    seeds: &mut Vec<u32>,
+) {
+    // a chunk of edges at a time: their unit normals and then, per radius,
+    // their cells (loops without stores to the map, which vectorise), then
+    // the counts. The same f32 arithmetic as one edge at a time, and the
+    // counts and seeds do not depend on the order of the votes
+    const CH: usize = 64;
     let (wf, hf) = (w as f32, h as f32);
-    for e in edges {
-        let (gx, gy) = (e.gx as f32, e.gy as f32);
-        let inv = 1.0 / (gx * gx + gy * gy).sqrt();
-        let (nx, ny) = (sign * gx * inv, sign * gy * inv);
-        let (x, y) = (e.x as f32, e.y as f32);
+    let (mut px, mut py) = ([0.0f32; CH], [0.0f32; CH]);
+    let (mut nx, mut ny) = ([0.0f32; CH], [0.0f32; CH]);
+    let mut cell = [0u32; CH];
+    const OUT: u32 = u32::MAX;
+    for chunk in edges.chunks(CH) {
+        let n = chunk.len();
+        for (k, e) in chunk.iter().enumerate() {
+            let (gx, gy) = (e.gx as f32, e.gy as f32);
+            let inv = 1.0 / (gx * gx + gy * gy).sqrt();
+            nx[k] = sign * gx * inv;
+            ny[k] = sign * gy * inv;
+            // through i32 (columns and rows fit it): u32 -> f32 does not vectorise
+            px[k] = e.x as i32 as f32;
+            py[k] = e.y as i32 as f32;
+        }
         for &r in radii {
-            // floor(v) >= 0 iff v >= 0, floor(v) < w iff v < w (w whole), and
-            // for v >= 0 truncation is floor: the cell of the reference's
-            // floor() without a libm call
-            let vx = x + r * nx + 0.5;
-            let vy = y + r * ny + 0.5;
-            if vx >= 0.0 && vy >= 0.0 && vx < wf && vy < hf {
-                let i = vy as usize * w + vx as usize;
-                let v = acc[i].saturating_add(1);
-                acc[i] = v;
-                if v == cell_min {
-                    seeds.push(i as u32);
+            for k in 0..n {
+                // floor(v) >= 0 iff v >= 0, floor(v) < w iff v < w (w whole), and
+                // for v >= 0 truncation is floor: the cell of the reference's
+                // floor() without a libm call
+                let vx = px[k] + r * nx[k] + 0.5;
+                let vy = py[k] + r * ny[k] + 0.5;
+                let inside = vx >= 0.0 && vy >= 0.0 && vx < wf && vy < hf;
+                // clamped into the frame (which changes only cells outside
+                // it, dropped below) and so in i32 range
+                let (cx, cy) = (vx.max(0.0).min(wf - 1.0), vy.max(0.0).min(hf - 1.0));
+                // SAFETY: 0 <= cx < w and 0 <= cy < h, which fit i32 (w * h
+                // fits u32, as the seeds' cell numbers assume)
+                let (ix, iy) =
+                    unsafe { (cx.to_int_unchecked::<i32>(), cy.to_int_unchecked::<i32>()) };
+                let i = iy as u32 * w as u32 + ix as u32;
+                cell[k] = if inside { i } else { OUT };
+            }
+            for &i in &cell[..n] {
+                if i != OUT {
+                    let i = i as usize;
+                    let v = acc[i].saturating_add(1);
+                    acc[i] = v;
+                    if v == cell_min {
+                        seeds.push(i as u32);
+                    }
                 }
             }
         }
@@ -620,7 +724,9 @@ fn find_peaks_seeded(
     seen: &mut [bool],
 ) -> Vec<Peak> {
     let mut touched: Vec<usize> = Vec::new();
-    let mut cands: Vec<(u32, usize)> = Vec::new();
+    // (u32::MAX - sum) << 32 | index: ascending order is strongest first,
+    // ties by raster index, and u64 keys sort faster than pairs
+    let mut cands: Vec<u64> = Vec::new();
     for &i in seeds {
         let (r, c) = (i as usize / w, i as usize % w);
         for rr in r.saturating_sub(1)..=(r + 1).min(h - 1) {
@@ -631,7 +737,7 @@ fn find_peaks_seeded(
                     touched.push(i);
                     let s = sum3(acc, w, h, cc, rr);
                     if s >= min_votes {
-                        cands.push((s, i));
+                        cands.push(((u32::MAX - s) as u64) << 32 | i as u64);
                     }
                 }
             }
@@ -642,21 +748,77 @@ fn find_peaks_seeded(
     }
     // strongest first; ties by raster index so the order is deterministic
     // (and independent of the order of the seeds)
-    cands.sort_unstable_by(|a, b| b.0.cmp(&a.0).then(a.1.cmp(&b.1)));
+    cands.sort_unstable();
+    let cands = cands
+        .into_iter()
+        .map(|k| (u32::MAX - (k >> 32) as u32, (k & 0xffff_ffff) as usize))
+        .collect();
     nms(cands, w, min_dist, polarity)
+}
+
+/// [`nms_hashed`], with the accepted peaks in a flat grid of `min_dist`
+/// cells (a head per cell, a chain through the peaks) where that grid is
+/// small, as it is unless `min_dist` is tiny against the frame: no hashing.
+/// The same candidates are tested against the same accepted peaks in the
+/// same order, so the result is the same.
+fn nms(cands: Vec<(u32, usize)>, w: usize, min_dist: f64, polarity: Polarity) -> Vec<Peak> {
+    let cell = min_dist.max(1.0);
+    let rows = cands.iter().map(|c| c.1 / w.max(1)).max().unwrap_or(0) + 1;
+    // cells, with a border of one all round so the 3x3 look-up needs no checks
+    let gw = (w as f64 / cell) as usize + 3;
+    let gh = (rows as f64 / cell) as usize + 3;
+    if w == 0 || gw.saturating_mul(gh) > 1 << 16 {
+        return nms_hashed(cands, w, min_dist, polarity);
+    }
+    const NONE: u32 = u32::MAX;
+    let mut head = vec![NONE; gw * gh];
+    let mut next: Vec<u32> = Vec::new();
+    let mut out: Vec<Peak> = Vec::new();
+    let d2 = min_dist * min_dist;
+    for (s, i) in cands {
+        let (x, y) = ((i % w) as f64, (i / w) as f64);
+        let (gx, gy) = ((x / cell) as usize + 1, (y / cell) as usize + 1);
+        let mut free = true;
+        'outer: for by in gy - 1..=gy + 1 {
+            for bx in gx - 1..=gx + 1 {
+                let mut k = head[by * gw + bx];
+                while k != NONE {
+                    let p = &out[k as usize];
+                    if (p.x - x).powi(2) + (p.y - y).powi(2) < d2 {
+                        free = false;
+                        break 'outer;
+                    }
+                    k = next[k as usize];
+                }
+            }
+        }
+        if free {
+            let c = gy * gw + gx;
+            next.push(head[c]);
+            head[c] = out.len() as u32;
+            out.push(Peak {
+                x,
+                y,
+                votes: s,
+                polarity,
+            });
+        }
+    }
+    out
 }
 
 /// Greedy non-maximum suppression of candidates sorted strongest first;
 /// accepted peaks are bucketed in a grid of `min_dist` cells so each test
 /// looks at the 3x3 buckets around it only.
-fn nms(cands: Vec<(u32, usize)>, w: usize, min_dist: f64, polarity: Polarity) -> Vec<Peak> {
+fn nms_hashed(cands: Vec<(u32, usize)>, w: usize, min_dist: f64, polarity: Polarity) -> Vec<Peak> {
     let mut out: Vec<Peak> = Vec::new();
     let d2 = min_dist * min_dist;
     let cell = min_dist.max(1.0);
     let mut grid: CellMap<(i64, i64), Vec<usize>> = CellMap::default();
     for (s, i) in cands {
         let (x, y) = ((i % w) as f64, (i / w) as f64);
-        let (gx, gy) = ((x / cell).floor() as i64, (y / cell).floor() as i64);
+        // x, y >= 0: truncation is floor (and no library call)
+        let (gx, gy) = ((x / cell) as i64, (y / cell) as i64);
         let mut free = true;
         'outer: for bx in gx - 1..=gx + 1 {
             for by in gy - 1..=gy + 1 {
@@ -1119,7 +1281,7 @@ pub(crate) fn refine_all_reference(
 }
 
 /// Unmasked pixels (x, y, level) with `lo <= rho <= hi` from (cx, cy).
-fn gather_reference(
+pub(crate) fn gather_reference(
     frame: &GrayFrame,
     cx: f64,
     cy: f64,
@@ -1370,7 +1532,7 @@ pub fn reference_accumulator(
     }
     cands.sort_by(|a, b| b.0.cmp(&a.0).then(a.1.cmp(&b.1)));
     let md = opts.min_distance_px.unwrap_or(0.75 * opts.radius_min_px);
-    let peaks = nms(cands, w, md, polarity)
+    let peaks = nms_hashed(cands, w, md, polarity)
         .into_iter()
         .map(|p| (p.x, p.y, p.votes))
         .collect();

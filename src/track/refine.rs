@@ -46,6 +46,10 @@ struct Scratch {
     vs: Vec<f32>,
     vals: Vec<f64>,
     keys: Vec<u32>,
+    /// Histogram of 8-bit levels, and how many it holds, filled by
+    /// [`gather_levels`] on 8-bit frames instead of `vs`.
+    lhist: Vec<u32>,
+    lcount: usize,
     /// The neighbours whose masks reach the gathered square, and those
     /// reaching the current row.
     neigh: Vec<(f64, f64, f64)>,
@@ -86,11 +90,17 @@ impl Scratch {
         self.bins
             .extend(self.xs.iter().zip(&self.ys).map(|(&x, &y)| {
                 let t = ((x * x + y * y).sqrt() - rf).abs();
-                (t * inv_bin).min(top) as u8
+                // t * inv_bin is finite and >= 0 (offsets are finite), and at
+                // most `top` after min: the truncation the `as` cast would do,
+                // without its saturation checks (which do not vectorise);
+                // a NaN (impossible) is mapped to bin 0 by max
+                let b = (t * inv_bin).max(0.0).min(top);
+                // SAFETY: 0 <= b <= 31, representable as i32
+                (unsafe { b.to_int_unchecked::<i32>() }) as u8
             }));
         let mut count = [0usize; RING_BINS];
         for &b in &self.bins {
-            count[b as usize] += 1;
+            count[b as usize % RING_BINS] += 1;
         }
         let mut start = [0usize; RING_BINS];
         let mut acc = 0;
@@ -102,12 +112,20 @@ impl Scratch {
         self.tx.resize(n, 0.0);
         self.ty.resize(n, 0.0);
         self.tv.resize(n, 0.0);
-        for (k, &b) in self.bins.iter().enumerate() {
-            let j = start[b as usize];
-            start[b as usize] += 1;
-            self.tx[j] = self.xs[k];
-            self.ty[j] = self.ys[k];
-            self.tv[j] = self.vs[k];
+        let (xs, ys, vs) = (&self.xs[..n], &self.ys[..n], &self.vs[..n]);
+        let (tx, ty, tv) = (&mut self.tx[..n], &mut self.ty[..n], &mut self.tv[..n]);
+        for (k, &b) in self.bins[..n].iter().enumerate() {
+            let s = &mut start[b as usize % RING_BINS];
+            let j = *s;
+            *s += 1;
+            // SAFETY: k < n (the slices' length), and j < n: the counting
+            // sort's starts plus counts end at n for every bin
+            debug_assert!(j < n);
+            unsafe {
+                *tx.get_unchecked_mut(j) = *xs.get_unchecked(k);
+                *ty.get_unchecked_mut(j) = *ys.get_unchecked(k);
+                *tv.get_unchecked_mut(j) = *vs.get_unchecked(k);
+            }
         }
         std::mem::swap(&mut self.xs, &mut self.tx);
         std::mem::swap(&mut self.ys, &mut self.ty);
@@ -243,30 +261,41 @@ pub(crate) fn refine_all_timed(
     out
 }
 
-/// The reference's median of the levels `vs` (the value of rank len/2),
-/// by counting for 8-bit levels.
-fn level_median(vs: &[f32], vals: &mut Vec<f64>, eight: bool) -> Option<f64> {
-    if vs.is_empty() {
-        return None;
-    }
-    if eight {
-        let mut hist = [0u32; 256];
-        for &v in vs {
-            hist[v as usize & 255] += 1;
-        }
-        let mid = vs.len() / 2;
-        let mut seen = 0usize;
-        for (v, &c) in hist.iter().enumerate() {
-            seen += c as usize;
-            if seen > mid {
-                return Some(v as f64);
+/// The reference's median (the value of rank len/2) of the levels of the
+/// unmasked pixels with `lo <= rho <= hi` from (cx, cy): counted in a
+/// histogram as they are gathered for 8-bit levels, selected for 16-bit.
+#[allow(clippy::too_many_arguments)]
+fn level_median(
+    frame: &GrayFrame,
+    cx: f64,
+    cy: f64,
+    lo: f64,
+    hi: f64,
+    neigh: &[(f64, f64, f64)],
+    sc: &mut Scratch,
+) -> Option<f64> {
+    match &frame.pixels {
+        Pixels::U8(p) => {
+            sc.lhist.clear();
+            sc.lhist.resize(256, 0);
+            sc.lcount = 0;
+            gather_typed::<_, HIST>(p, frame, cx, cy, lo, hi, neigh, sc);
+            let mid = sc.lcount / 2;
+            let mut seen = 0usize;
+            for (v, &c) in sc.lhist.iter().enumerate() {
+                seen += c as usize;
+                if seen > mid {
+                    return Some(v as f64);
+                }
             }
+            None
         }
-        None
-    } else {
-        vals.clear();
-        vals.extend(vs.iter().map(|&v| v as f64));
-        median_of(vals)
+        Pixels::U16(p) => {
+            gather_typed::<_, LEVELS>(p, frame, cx, cy, lo, hi, neigh, sc);
+            sc.vals.clear();
+            sc.vals.extend(sc.vs.iter().map(|&v| v as f64));
+            median_of(&mut sc.vals)
+        }
     }
 }
 
@@ -290,31 +319,20 @@ fn gather(
     sc: &mut Scratch,
 ) {
     match &frame.pixels {
-        Pixels::U8(p) => gather_typed::<_, false>(p, frame, cx, cy, lo, hi, neigh, sc),
-        Pixels::U16(p) => gather_typed::<_, false>(p, frame, cx, cy, lo, hi, neigh, sc),
+        Pixels::U8(p) => gather_typed::<_, FULL>(p, frame, cx, cy, lo, hi, neigh, sc),
+        Pixels::U16(p) => gather_typed::<_, FULL>(p, frame, cx, cy, lo, hi, neigh, sc),
     }
 }
 
-/// [`gather`] of the levels only (`sc.vs`; `sc.xs`, `sc.ys` left empty), for
-/// the medians that start a fit.
-fn gather_levels(
-    frame: &GrayFrame,
-    cx: f64,
-    cy: f64,
-    lo: f64,
-    hi: f64,
-    neigh: &[(f64, f64, f64)],
-    sc: &mut Scratch,
-) {
-    match &frame.pixels {
-        Pixels::U8(p) => gather_typed::<_, true>(p, frame, cx, cy, lo, hi, neigh, sc),
-        Pixels::U16(p) => gather_typed::<_, true>(p, frame, cx, cy, lo, hi, neigh, sc),
-    }
-}
+/// What [`gather_typed`] stores: offsets and levels, levels only (`sc.vs`),
+/// or a histogram of the levels (`sc.lhist`, `sc.lcount`; 8-bit levels).
+const FULL: u8 = 0;
+const LEVELS: u8 = 1;
+const HIST: u8 = 2;
 
 #[allow(clippy::too_many_arguments)]
 #[inline]
-fn gather_typed<T: Copy + Into<f32>, const LEVELS_ONLY: bool>(
+fn gather_typed<T: Copy + Into<f32> + Into<u32>, const MODE: u8>(
     pix: &[T],
     frame: &GrayFrame,
     cx: f64,
@@ -350,6 +368,8 @@ fn gather_typed<T: Copy + Into<f32>, const LEVELS_ONLY: bool>(
         vs,
         neigh,
         row_neigh,
+        lhist,
+        lcount,
         ..
     } = sc;
     for rr in (r0 - k).max(0)..=(r0 + k).min(h - 1) {
@@ -367,14 +387,17 @@ fn gather_typed<T: Copy + Into<f32>, const LEVELS_ONLY: bool>(
             continue;
         }
         let s = (hi2 - dy * dy).max(0.0).sqrt();
-        let mut a = ((cx - s).ceil() as i64).min(cm);
+        // the guesses need not be rounded the right way (a truncating cast
+        // is cheaper than ceil/floor, which are library calls here): the
+        // loops move each end to the exact column
+        let mut a = ((cx - s) as i64).min(cm);
         while d2(a) > hi2 {
             a += 1;
         }
         while d2(a - 1) <= hi2 {
             a -= 1;
         }
-        let mut b = ((cx + s).floor() as i64).max(cm);
+        let mut b = ((cx + s) as i64).max(cm);
         while d2(b) > hi2 {
             b -= 1;
         }
@@ -388,14 +411,14 @@ fn gather_typed<T: Copy + Into<f32>, const LEVELS_ONLY: bool>(
         // the hole: columns with d2 < lo2, an interval around cm or empty
         let (ha, hb) = if d2(cm) < lo2 {
             let t = (lo2 - dy * dy).max(0.0).sqrt();
-            let mut ha = ((cx - t).floor() as i64).min(cm);
+            let mut ha = ((cx - t) as i64).min(cm);
             while d2(ha) >= lo2 {
                 ha += 1;
             }
             while d2(ha - 1) < lo2 {
                 ha -= 1;
             }
-            let mut hb = ((cx + t).ceil() as i64).max(cm);
+            let mut hb = ((cx + t) as i64).max(cm);
             while d2(hb) >= lo2 {
                 hb -= 1;
             }
@@ -424,19 +447,35 @@ fn gather_typed<T: Copy + Into<f32>, const LEVELS_ONLY: bool>(
                 continue;
             }
             if row_neigh.is_empty() {
-                if !LEVELS_ONLY {
-                    xs.extend((s0..=s1).map(|c| (c as f64 - cx) as f32));
+                let span = &row[s0 as usize..=s1 as usize];
+                if MODE == HIST {
+                    for &v in span {
+                        lhist[Into::<u32>::into(v) as usize & 255] += 1;
+                    }
+                    *lcount += span.len();
+                    continue;
+                }
+                if MODE == FULL {
+                    // an exclusive range: inclusive ones do not vectorise
+                    let x0 = (s0 as f64 - cx) as f32;
+                    xs.extend((0..(s1 - s0 + 1) as i32).map(|k| x0 + k as f32));
                     ys.extend(std::iter::repeat_n(dy as f32, (s1 - s0 + 1) as usize));
                 }
-                vs.extend(row[s0 as usize..=s1 as usize].iter().map(|&v| v.into()));
+                vs.extend(span.iter().map(|&v| Into::<f32>::into(v)));
             } else {
                 for c in s0..=s1 {
                     if !masked(c as f64, rr as f64, row_neigh) {
-                        if !LEVELS_ONLY {
+                        let v = row[c as usize];
+                        if MODE == HIST {
+                            lhist[Into::<u32>::into(v) as usize & 255] += 1;
+                            *lcount += 1;
+                            continue;
+                        }
+                        if MODE == FULL {
                             xs.push((c as f64 - cx) as f32);
                             ys.push(dy as f32);
                         }
-                        vs.push(row[c as usize].into());
+                        vs.push(v.into());
                     }
                 }
             }
@@ -479,7 +518,7 @@ fn pixel(m: &Model, x: f32, y: f32, v: f32) -> (f32, f32, f32, f32, f32, f32, f3
 /// others, which sort last); returns the number of band pixels.
 #[inline(always)]
 fn residuals_body(xs: &[f32], ys: &[f32], vs: &[f32], m: &Model, keys: &mut [u32]) -> usize {
-    let mut cnt = [0u32; LANES];
+    let mut cnt = [0.0f32; LANES];
     for (((x, y), v), k) in xs
         .chunks_exact(LANES)
         .zip(ys.chunks_exact(LANES))
@@ -493,10 +532,11 @@ fn residuals_body(xs: &[f32], ys: &[f32], vs: &[f32], m: &Model, keys: &mut [u32
             } else {
                 f32::INFINITY.to_bits()
             };
-            cnt[l] += inb as u32;
+            // exact: counts stay far below 2^24
+            cnt[l] += inb;
         }
     }
-    cnt.iter().sum::<u32>() as usize
+    cnt.iter().sum::<f32>() as usize
 }
 
 /// The value of rank `k` (0-based) among `keys`, the bit patterns of
@@ -504,20 +544,37 @@ fn residuals_body(xs: &[f32], ys: &[f32], vs: &[f32], m: &Model, keys: &mut [u32
 /// over the top 10 value bits finds the bucket that holds rank `k`, and a
 /// selection among that bucket's few keys the value. `keys` is consumed.
 fn select_rank(keys: &mut Vec<u32>, k: usize) -> u32 {
-    const SHIFT: u32 = 21; // non-negative f32 bits are below 2^31
-    let mut hist = [0u32; 1 << (31 - SHIFT)];
-    for &v in keys.iter() {
-        hist[(v >> SHIFT) as usize] += 1;
+    // buckets of 1/8 octave (the exponent and 3 mantissa bits) over the 16
+    // octaves from 1/8 up, where |residuals| in grey levels lie; smaller and
+    // larger values count in the first and last bucket, and a rank that falls
+    // in either is selected among all keys instead
+    const SHIFT: u32 = 20;
+    const NB: usize = 128;
+    const BASE: u32 = 0x3e00_0000 >> SHIFT; // 0.125f32
+    let mut hist = [0u32; NB];
+    // bucket numbers a chunk at a time (a loop that vectorises), then counted
+    let mut idx = [0u8; 256];
+    for chunk in keys.chunks(256) {
+        for (o, &v) in idx.iter_mut().zip(chunk) {
+            *o = ((v >> SHIFT).max(BASE) - BASE).min(NB as u32 - 1) as u8;
+        }
+        for &b in &idx[..chunk.len()] {
+            hist[b as usize % NB] += 1;
+        }
     }
-    let (mut below, mut bucket) = (0usize, 0u32);
+    let (mut below, mut bucket) = (0usize, 0usize);
     for (b, &c) in hist.iter().enumerate() {
         if below + c as usize > k {
-            bucket = b as u32;
+            bucket = b;
             break;
         }
         below += c as usize;
     }
-    keys.retain(|&v| v >> SHIFT == bucket);
+    if bucket == 0 || bucket == NB - 1 {
+        return *keys.select_nth_unstable(k).1;
+    }
+    let want = bucket as u32 + BASE;
+    keys.retain(|&v| v >> SHIFT == want);
     *keys.select_nth_unstable(k - below).1
 }
 
@@ -562,6 +619,47 @@ fn normal_body(xs: &[f32], ys: &[f32], vs: &[f32], m: &Model, kh: f32) -> [f64; 
     out
 }
 
+/// [`normal_body`] for pixels off the ramp (flat or out of band), whose
+/// Jacobian row is `[0, 0, 0, 1, e, 0]` with e = 0 or 1: only the entries
+/// (3,3), (3,4), (4,4) of J^T W J, entries 3 and 4 of J^T W r and the band
+/// count are not 0. Returns them in [`normal_body`]'s layout.
+#[inline(always)]
+fn flat_body(xs: &[f32], ys: &[f32], vs: &[f32], m: &Model, kh: f32) -> [f64; 28] {
+    // sums of wt, wt e (= wt e^2), wt rv, wt e rv, inb
+    let mut acc = [[0.0f32; LANES]; 5];
+    for ((x, y), v) in xs
+        .chunks_exact(LANES)
+        .zip(ys.chunks_exact(LANES))
+        .zip(vs.chunks_exact(LANES))
+    {
+        for l in 0..LANES {
+            let (inb, e, _, rv, _, _, _) = pixel(m, x[l], y[l], v[l]);
+            let wt = (kh / rv.abs()).min(1.0) * inb;
+            let we = wt * e;
+            acc[0][l] += wt;
+            acc[1][l] += we;
+            acc[2][l] += wt * rv;
+            acc[3][l] += we * rv;
+            acc[4][l] += inb;
+        }
+    }
+    let sum = |a: &[f32; LANES]| a.iter().map(|&v| v as f64).sum::<f64>();
+    let mut out = [0.0f64; 28];
+    out[15] = sum(&acc[0]);
+    out[16] = sum(&acc[1]);
+    out[18] = out[16];
+    out[24] = sum(&acc[2]);
+    out[25] = sum(&acc[3]);
+    out[27] = sum(&acc[4]);
+    out
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn flat_avx2(xs: &[f32], ys: &[f32], vs: &[f32], m: &Model, kh: f32) -> [f64; 28] {
+    flat_body(xs, ys, vs, m, kh)
+}
+
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn residuals_avx2(xs: &[f32], ys: &[f32], vs: &[f32], m: &Model, keys: &mut [u32]) -> usize {
@@ -588,16 +686,35 @@ fn residuals(sc: &mut Scratch, n: usize, m: &Model, avx2: bool) -> usize {
     residuals_body(xs, ys, vs, m, &mut sc.keys)
 }
 
-/// [`normal_body`] over the first `n` gathered pixels.
-fn normal(sc: &Scratch, n: usize, m: &Model, kh: f32, avx2: bool) -> [f64; 28] {
-    let (xs, ys, vs) = (&sc.xs[..n], &sc.ys[..n], &sc.vs[..n]);
+/// The normal equations over the first `n` gathered pixels: [`normal_body`]
+/// over the first `n_ramp` (which hold every ramp pixel), [`flat_body`] over
+/// the rest (both multiples of [`LANES`]).
+fn normal(sc: &Scratch, n_ramp: usize, n: usize, m: &Model, kh: f32, avx2: bool) -> [f64; 28] {
+    let n_ramp = n_ramp.min(n);
+    let (xs, ys, vs) = (&sc.xs[..n_ramp], &sc.ys[..n_ramp], &sc.vs[..n_ramp]);
+    let (xf, yf, vf) = (&sc.xs[n_ramp..n], &sc.ys[n_ramp..n], &sc.vs[n_ramp..n]);
+    let (mut s, f);
     #[cfg(target_arch = "x86_64")]
     if avx2 {
         // SAFETY: the CPU has AVX2 (checked by the caller via has_avx2)
-        return unsafe { normal_avx2(xs, ys, vs, m, kh) };
+        unsafe {
+            s = normal_avx2(xs, ys, vs, m, kh);
+            f = flat_avx2(xf, yf, vf, m, kh);
+        }
+    } else {
+        s = normal_body(xs, ys, vs, m, kh);
+        f = flat_body(xf, yf, vf, m, kh);
     }
-    let _ = avx2;
-    normal_body(xs, ys, vs, m, kh)
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let _ = avx2;
+        s = normal_body(xs, ys, vs, m, kh);
+        f = flat_body(xf, yf, vf, m, kh);
+    }
+    for (a, b) in s.iter_mut().zip(&f) {
+        *a += b;
+    }
+    s
 }
 
 /// The reference's `refine_disc`, in single precision (see the module docs).
@@ -615,12 +732,9 @@ fn refine_disc(
     } else {
         1.0
     };
-    let eight = matches!(frame.pixels, Pixels::U8(_));
     // initial levels: medians outside and inside the rim
-    gather_levels(frame, cx, cy, r + 1.5, r + 3.0, neigh, sc);
-    let mut bg = level_median(&sc.vs, &mut sc.vals, eight)?;
-    gather_levels(frame, cx, cy, 0.0, (r - 1.5).max(0.8), neigh, sc);
-    let inner = level_median(&sc.vs, &mut sc.vals, eight)?;
+    let mut bg = level_median(frame, cx, cy, r + 1.5, r + 3.0, neigh, sc)?;
+    let inner = level_median(frame, cx, cy, 0.0, (r - 1.5).max(0.8), neigh, sc)?;
     let mut amp = inner - bg;
     if amp * sign <= 0.0 {
         return None;
@@ -655,8 +769,10 @@ fn refine_disc(
         // at least t - |centre shift| - |radius change| from the current one:
         // the pixels (sorted by t) beyond band + shift + change carry weight
         // 0 and are skipped (a small allowance covers f32 rounding)
-        let reach = band + ((cx - g0).powi(2) + (cy - g1).powi(2)).sqrt() + (r - g2).abs() + 0.01;
-        let n = sc.prefix_within(reach);
+        let moved = ((cx - g0).powi(2) + (cy - g1).powi(2)).sqrt() + (r - g2).abs() + 0.01;
+        let n = sc.prefix_within(band + moved);
+        // likewise every ramp pixel (|rho - r| < w/2) lies in this prefix
+        let n_ramp = sc.prefix_within(0.5 * wr + moved);
         let m = Model {
             ox: (cx - g0) as f32,
             oy: (cy - g1) as f32,
@@ -676,7 +792,7 @@ fn refine_disc(
             let med = f32::from_bits(select_rank(&mut sc.keys, count / 2)) as f64;
             scale = (1.4826 * med).max(1e-6 * frame.max_level());
         }
-        let s = normal(sc, n, &m, (2.0 * scale) as f32, avx2);
+        let s = normal(sc, n_ramp, n, &m, (2.0 * scale) as f32, avx2);
         if s[27] < 12.0 {
             return None;
         }
@@ -734,7 +850,7 @@ fn refine_disc(
 
 #[cfg(test)]
 mod tests {
-    use super::super::hough::{coarse_circles, refine_all_reference};
+    use super::super::hough::{coarse_circles, gather_reference, refine_all_reference};
     use super::*;
     use crate::render::frames::{render_frame, Disc, FrameOptions, Scene};
     use rand::{Rng, SeedableRng};
@@ -765,17 +881,68 @@ mod tests {
         }
     }
 
+    /// The gathered pixels (each row's ends found from square-root guesses,
+    /// then the mask tested) are exactly the reference's, which tests every
+    /// pixel, and so are the 8-bit level medians, for random centres,
+    /// annuli and neighbours (the frame's edges included).
+    #[test]
+    fn gather_equals_reference() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let s = scene(&mut rng, 96, 10.0, 3, 0.0, 0.0);
+        let fo = FrameOptions {
+            noise_sigma: 4.0,
+            ..Default::default()
+        };
+        let f = render_frame(&s, &fo, 1).unwrap();
+        let mut sc = Scratch::default();
+        let mut refp = Vec::new();
+        let mut masked_rows = 0;
+        for _ in 0..400 {
+            let (cx, cy) = (rng.random_range(0.0..96.0), rng.random_range(0.0..96.0));
+            let lo = if rng.random_bool(0.3) {
+                0.0
+            } else {
+                rng.random_range(0.0..14.0)
+            };
+            let hi = lo + rng.random_range(0.5..9.0);
+            let neigh: Vec<(f64, f64, f64)> = (0..rng.random_range(0..4))
+                .map(|_| {
+                    (
+                        cx + rng.random_range(-25.0..25.0),
+                        cy + rng.random_range(-25.0..25.0),
+                        rng.random_range(2.0..15.0),
+                    )
+                })
+                .collect();
+            gather(&f, cx, cy, lo, hi, &neigh, &mut sc);
+            gather_reference(&f, cx, cy, lo, hi, &neigh, &mut refp);
+            assert_eq!(sc.xs.len(), refp.len(), "({cx}, {cy}) {lo}..{hi} {neigh:?}");
+            for (k, p) in refp.iter().enumerate() {
+                assert!((sc.xs[k] as f64 + cx - p.0).abs() < 1e-4, "{k}");
+                assert!((sc.ys[k] as f64 + cy - p.1).abs() < 1e-4, "{k}");
+                assert_eq!(sc.vs[k] as f64, p.2, "{k}");
+            }
+            let med = level_median(&f, cx, cy, lo, hi, &neigh, &mut sc);
+            let mut v: Vec<f64> = refp.iter().map(|p| p.2).collect();
+            assert_eq!(med, median_of(&mut v));
+            masked_rows += (!neigh.is_empty() && !refp.is_empty()) as usize;
+        }
+        assert!(masked_rows > 100, "{masked_rows}");
+    }
+
     /// The bucketed rank selection equals sorting, on random, tied,
     /// clustered and infinite values.
     #[test]
     fn select_rank_equals_sorting() {
         let mut rng = ChaCha8Rng::seed_from_u64(3);
         for n in [1usize, 2, 7, 100, 1000] {
-            for kind in 0..3 {
+            for kind in 0..4 {
                 let vals: Vec<f32> = (0..n)
                     .map(|_| match kind {
                         0 => rng.random_range(0.0..300.0f32),
                         1 => rng.random_range(0..4) as f32 * 0.5,
+                        // below, in and above the histogram's window
+                        3 => 10f32.powf(rng.random_range(-6.0..6.0f32)),
                         _ => {
                             if rng.random_bool(0.3) {
                                 f32::INFINITY
