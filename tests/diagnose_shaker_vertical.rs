@@ -10,10 +10,12 @@
 //! energy the shaker's work exceeds the collision loss (+0.45..+0.91 % after
 //! 1 s, -0.14..+0.14 % after 4 s), which is no sensor effect.
 //!
-//! Where one recording cannot pin an effect's size to 1 % of the power
-//! (the beads' own fluctuation of the dissipative part of the fundamental),
-//! a recording of the empty enclosure through the same sensor chain is
-//! added (`--empty`), and the one-recording result is printed beside it.
+//! A recording's harmonics alone cannot pin a sensor effect's size to 1 % of
+//! the power (the beads' own fluctuation of the dissipative part of the
+//! fundamental); its bead-free samples, an internal empty reference used
+//! by default, can (lag, high-pass), and so can a recording of the empty
+//! enclosure through the same sensor chain (`--empty`), tested here with
+//! the harmonics only.
 
 use gdamp::config::{preset, Experiment};
 use gdamp::diagnose::shaker::{diagnose_shaker, Recording, ShakerDiagnoseOptions, ShakerDiagnosis};
@@ -182,29 +184,20 @@ fn vertical_lag_alone_and_with_an_empty_recording() {
     let mut t = e.clone();
     t.sensors.accel.lag_s = lag;
     let full = record(&t, 88, "lag");
+    // One recording: its bead-free samples pin the lag (an internal empty
+    // reference). From the harmonics alone the lag was 5.45e-4 +- 6.1e-5
+    // and the corrected power +2.6 %: the beads' dissipative fundamental
+    // fluctuates from one recording to the next.
     let d = diagnose_shaker(std::slice::from_ref(&full), None, &e, &opts()).unwrap();
-    let out = show(&d);
-    eprintln!("vertical, planted lag {lag:.4e}, one recording\n{out}");
-    eprintln!(
-        "{}",
-        summary("lag, one recording", &d, "sensor-lag", "lag_s", lag)
-    );
-    assert_eq!(d.cause, "sensor-lag", "{out}");
-    let c = &d.candidates[0];
-    let (v, s) = (c.params["lag_s"], c.stderr["lag_s"]);
-    assert!((v - lag).abs() < 3.0 * s, "{v} +- {s} vs {lag}");
-    let r = &d.recordings[0];
-    let tp = r.power_truth_w.unwrap();
-    let sigma_p = ((r.power_corrected_w - r.power_uncorrected_w) / v).abs() * s;
-    assert!(
-        (r.power_corrected_w - tp).abs() < 3.0 * sigma_p,
-        "corrected {} vs truth {tp} (+- {sigma_p})",
-        r.power_corrected_w
-    );
-    assert!((r.power_corrected_w - tp).abs() < (r.power_uncorrected_w - tp).abs());
+    check("lag, one recording", &d, "sensor-lag", "lag_s", lag, true);
 
+    // The harmonics and an empty-enclosure recording through the same chain.
     let empty = empty_record(&t, 90);
-    let d = diagnose_shaker(&[full], Some(&[empty]), &e, &opts()).unwrap();
+    let o = ShakerDiagnoseOptions {
+        quiet_intervals: false,
+        ..opts()
+    };
+    let d = diagnose_shaker(&[full], Some(&[empty]), &e, &o).unwrap();
     check(
         "lag, with the empty enclosure",
         &d,
@@ -327,11 +320,12 @@ fn vertical_air_and_highpass_resolved_with_a_light_enclosure() {
     );
 }
 
-/// An accelerometer high-pass, with the empty enclosure through the same
-/// chain. One recording alone (seed 17) named it, f_c = 0.3844 +- 0.0025
-/// Hz against 0.3819, but the corrected power was -1.01 %.
+/// An accelerometer high-pass: one recording with its bead-free samples,
+/// and the harmonics with the empty enclosure through the same chain. From
+/// the harmonics alone (seed 17) it was named, f_c = 0.3844 +- 0.0025 Hz
+/// against 0.3819, but the corrected power was -1.01 %.
 #[test]
-fn vertical_highpass_with_an_empty_recording() {
+fn vertical_highpass_alone_and_with_an_empty_recording() {
     let mut rng = ChaCha8Rng::seed_from_u64(17);
     let e = vertical();
     // accelerometer-highpass: IEPE corners 0.1..0.5 Hz.
@@ -339,8 +333,21 @@ fn vertical_highpass_with_an_empty_recording() {
     let mut t = e.clone();
     t.sensors.accel.highpass_hz = Some(fc);
     let full = record(&t, 95, "hp");
+    let d = diagnose_shaker(std::slice::from_ref(&full), None, &e, &opts()).unwrap();
+    check(
+        "high-pass, one recording",
+        &d,
+        "accelerometer-highpass",
+        "highpass_hz",
+        fc,
+        true,
+    );
     let empty = empty_record(&t, 96);
-    let d = diagnose_shaker(&[full], Some(&[empty]), &e, &opts()).unwrap();
+    let o = ShakerDiagnoseOptions {
+        quiet_intervals: false,
+        ..opts()
+    };
+    let d = diagnose_shaker(&[full], Some(&[empty]), &e, &o).unwrap();
     check(
         "high-pass, with the empty enclosure",
         &d,
