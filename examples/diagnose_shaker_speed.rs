@@ -7,7 +7,6 @@
 
 use gdamp::config::preset;
 use gdamp::diagnose::shaker::{diagnose_shaker, Recording, ShakerDiagnoseOptions};
-use gdamp::power::Signal;
 use rayon::prelude::*;
 
 fn main() {
@@ -29,18 +28,9 @@ fn main() {
             let mut t = decl.clone();
             t.drive.as_mut().unwrap().amplitude_m = 0.026 + 0.002 * (i % drives) as f64;
             t.sensors.force.gain = 1.02;
-            t.run.seed = 500 + i as u64;
-            let run = gdamp::sim::simulate(&t, &Default::default()).unwrap();
-            let s = run.shaker.unwrap();
-            let dt = 1.0 / t.run.sample_hz;
-            Recording {
-                name: format!("r{i:02}"),
-                force: Signal::new(s.t_s[0], dt, s.force_n),
-                accel: Signal::new(s.t_s[0], dt, s.accel_m_s2),
-                drive_hint_hz: None,
-                amplitude_hint_m: Some(t.drive.as_ref().unwrap().amplitude_m),
-                truth_power_w: s.truth.map(|t| t.power_w),
-            }
+            let mut r = Recording::simulate(&t, 500 + i as u64, &format!("r{i:02}")).unwrap();
+            r.amplitude_hint_m = Some(t.drive.as_ref().unwrap().amplitude_m);
+            r
         })
         .collect();
     println!(

@@ -6,7 +6,6 @@
 //! (defaults 10 and 8, the test suite's ensemble).
 use gdamp::config::{preset, Experiment};
 use gdamp::diagnose::shaker::{diagnose_shaker, Recording, ShakerDiagnoseOptions};
-use gdamp::power::Signal;
 
 fn declared() -> Experiment {
     let mut e = preset("sack2013").unwrap();
@@ -20,21 +19,7 @@ fn declared() -> Experiment {
 }
 
 fn record(e: &Experiment, seed: u64) -> Recording {
-    let mut e = e.clone();
-    e.run.seed = seed;
-    let s = gdamp::sim::simulate(&e, &Default::default())
-        .unwrap()
-        .shaker
-        .unwrap();
-    let dt = 1.0 / e.run.sample_hz;
-    Recording {
-        name: format!("seed{seed}"),
-        force: Signal::new(s.t_s[0], dt, s.force_n),
-        accel: Signal::new(s.t_s[0], dt, s.accel_m_s2),
-        drive_hint_hz: None,
-        amplitude_hint_m: None,
-        truth_power_w: s.truth.map(|t| t.power_w),
-    }
+    Recording::simulate(e, seed, &format!("seed{seed}")).unwrap()
 }
 
 fn main() {

@@ -6,7 +6,6 @@
 //! (h: horizontal sack2013, v: sack2013-vertical's gravity).
 use gdamp::config::{preset, Experiment};
 use gdamp::diagnose::shaker::{diagnose_shaker, Recording, ShakerDiagnoseOptions};
-use gdamp::power::Signal;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 fn declared() -> Experiment {
@@ -20,19 +19,7 @@ fn declared() -> Experiment {
     e
 }
 fn record(e: &Experiment, seed: u64, name: &str) -> Recording {
-    let mut e = e.clone();
-    e.run.seed = seed;
-    let run = gdamp::sim::simulate(&e, &Default::default()).unwrap();
-    let s = run.shaker.unwrap();
-    let dt = 1.0 / e.run.sample_hz;
-    Recording {
-        name: name.into(),
-        force: Signal::new(s.t_s[0], dt, s.force_n),
-        accel: Signal::new(s.t_s[0], dt, s.accel_m_s2),
-        drive_hint_hz: None,
-        amplitude_hint_m: None,
-        truth_power_w: s.truth.map(|t| t.power_w),
-    }
+    Recording::simulate(e, seed, name).unwrap()
 }
 fn main() {
     let vertical = std::env::args().nth(1).is_none_or(|s| s == "v");

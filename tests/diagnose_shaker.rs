@@ -5,11 +5,11 @@
 //! somewhat heavier than Gaussian and 2 would fail too often), and the
 //! corrected power is within 1 % of the collision-loss truth.
 
+mod common;
+
+use common::{check, empty_record, named, record, show};
 use gdamp::config::{preset, Experiment};
-use gdamp::diagnose::shaker::{
-    diagnose_shaker, Recording, Reference, ShakerDiagnoseOptions, ShakerDiagnosis,
-};
-use gdamp::power::Signal;
+use gdamp::diagnose::shaker::{diagnose_shaker, Reference, ShakerDiagnoseOptions, ShakerDiagnosis};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -24,28 +24,6 @@ fn declared() -> Experiment {
     e.sensors.force.noise_std = 0.02;
     e.sensors.accel.noise_std = 0.02;
     e
-}
-
-fn record(e: &Experiment, seed: u64, name: &str) -> Recording {
-    let mut e = e.clone();
-    e.run.seed = seed;
-    let run = gdamp::sim::simulate(&e, &Default::default()).unwrap();
-    let s = run.shaker.unwrap();
-    let dt = 1.0 / e.run.sample_hz;
-    Recording {
-        name: name.into(),
-        force: Signal::new(s.t_s[0], dt, s.force_n),
-        accel: Signal::new(s.t_s[0], dt, s.accel_m_s2),
-        drive_hint_hz: None,
-        amplitude_hint_m: None,
-        truth_power_w: s.truth.map(|t| t.power_w),
-    }
-}
-
-fn empty_record(e: &Experiment, seed: u64) -> Recording {
-    let mut e = e.clone();
-    e.particles.n = 0;
-    record(&e, seed, "empty")
 }
 
 /// Length of the first recording, s.
@@ -69,67 +47,6 @@ fn harmonics_only() -> ShakerDiagnoseOptions {
     }
 }
 
-/// The cause and the candidates listed as ambiguous with it.
-fn named(d: &ShakerDiagnosis) -> Vec<&str> {
-    std::iter::once(d.cause.as_str())
-        .chain(d.ambiguous_with.iter().map(String::as_str))
-        .collect()
-}
-
-fn show(d: &ShakerDiagnosis) -> String {
-    let mut s = format!(
-        "cause {} ambiguous {:?}; baseline p {:.2e} shape {:.2e}\n",
-        d.cause, d.ambiguous_with, d.baseline.p_value, d.baseline.shape_p_value
-    );
-    for c in &d.candidates {
-        s += &format!(
-            "  {} {:?} +- {:?} dBIC {:.1} p {:.2e} shape {:.2e}\n",
-            c.name, c.params, c.stderr, c.delta_bic, c.p_value, c.shape_p_value
-        );
-    }
-    for r in &d.recordings {
-        s += &format!(
-            "  {} P {:.5} -> {:.5} truth {:?}\n",
-            r.name, r.power_uncorrected_w, r.power_corrected_w, r.power_truth_w
-        );
-    }
-    s
-}
-
-/// Checks the named cause, the recovered size and the corrected power.
-fn check(d: &ShakerDiagnosis, name: &str, key: &str, truth: f64, power_biased: bool) {
-    let out = show(d);
-    eprintln!("planted {name} {key} = {truth:.5e}\n{out}");
-    assert_eq!(d.cause, name, "{out}");
-    let c = d.candidates.iter().find(|c| c.name == name).unwrap();
-    let (v, s) = (c.params[key], c.stderr[key]);
-    assert!(
-        (v - truth).abs() < 3.0 * s,
-        "{name}: {v} +- {s} vs planted {truth}\n{out}"
-    );
-    let r = &d.recordings[0];
-    let t = r.power_truth_w.unwrap();
-    let (before, after) = (
-        (r.power_uncorrected_w - t) / t,
-        (r.power_corrected_w - t) / t,
-    );
-    assert!(
-        after.abs() < 0.01,
-        "{name}: corrected power off by {after:.4}\n{out}"
-    );
-    if power_biased {
-        assert!(
-            before.abs() > 2.0 * after.abs(),
-            "{name}: {before} -> {after}"
-        );
-    }
-    assert!(
-        d.gain.ratio > 1.0,
-        "{name}: held-out ratio {}",
-        d.gain.ratio
-    );
-}
-
 #[test]
 fn clean_records_give_none() {
     let e = declared();
@@ -151,14 +68,14 @@ fn planted_sensor_effects_are_named_and_recovered() {
     let mut t = e.clone();
     t.sensors.accel.lag_s = lag;
     let d = diagnose_shaker(&[record(&t, 72, "lag")], None, &e, &opts()).unwrap();
-    check(&d, "sensor-lag", "lag_s", lag, true);
+    check("sensor-lag", &d, "sensor-lag", "lag_s", lag, true);
 
     // force-gain: a calibration 2..6 % off, either way.
     let g = 1.0 + rng.random_range(0.02..0.06) * if rng.random_bool(0.5) { 1.0 } else { -1.0 };
     let mut t = e.clone();
     t.sensors.force.gain = g;
     let d = diagnose_shaker(&[record(&t, 74, "gain")], None, &e, &opts()).unwrap();
-    check(&d, "force-gain", "gain", g, true);
+    check("force-gain", &d, "force-gain", "gain", g, true);
 }
 
 /// A lighter enclosure (0.3 kg): the beads' share of the reactive mass is
@@ -180,7 +97,14 @@ fn planted_highpass_is_named_and_recovered_with_an_empty_recording() {
     t.sensors.accel.highpass_hz = Some(fc);
     let empty = empty_record(&t, 83);
     let d = diagnose_shaker(&[record(&t, 73, "hp")], Some(&[empty]), &e, &opts()).unwrap();
-    check(&d, "accelerometer-highpass", "highpass_hz", fc, true);
+    check(
+        "accelerometer-highpass",
+        &d,
+        "accelerometer-highpass",
+        "highpass_hz",
+        fc,
+        true,
+    );
 }
 
 #[test]
@@ -192,14 +116,21 @@ fn planted_enclosure_effects_are_named_and_recovered() {
     let mut t = e.clone();
     t.drive.as_mut().unwrap().enclosure_mass_kg += dm;
     let d = diagnose_shaker(&[record(&t, 75, "mass")], None, &e, &opts()).unwrap();
-    check(&d, "enclosure-mass", "mass_kg", dm, false);
+    check("enclosure-mass", &d, "enclosure-mass", "mass_kg", dm, false);
 
     // air-damping: 0.2..1 N s/m.
     let c = rng.random_range(0.2..1.0);
     let mut t = e.clone();
     t.drive.as_mut().unwrap().air_damping_n_s_m = c;
     let d = diagnose_shaker(&[record(&t, 76, "air")], None, &e, &opts()).unwrap();
-    check(&d, "air-damping", "air_damping_n_s_m", c, true);
+    check(
+        "air-damping",
+        &d,
+        "air-damping",
+        "air_damping_n_s_m",
+        c,
+        true,
+    );
 }
 
 #[test]
@@ -324,7 +255,14 @@ fn air_and_highpass_are_ambiguous_alone_and_resolved_with_an_empty_recording() {
         "heavy, one recording with its bead-free samples:\n{}",
         show(&dq)
     );
-    check(&dq, "air-damping", "air_damping_n_s_m", 0.6, true);
+    check(
+        "air-damping",
+        &dq,
+        "air-damping",
+        "air_damping_n_s_m",
+        0.6,
+        true,
+    );
     assert_eq!(named(&dq), ["air-damping"], "{}", show(&dq));
     let empty = empty_record(&t, 82);
     let d2 = diagnose_shaker(&[full], Some(&[empty]), &e, &harmonics_only()).unwrap();
@@ -361,6 +299,7 @@ fn planted_particle_friction_is_named_and_recovered() {
     t.restitution.tangential = beta;
     let d = diagnose_shaker(&[record(&t, 84, "friction")], None, &e, &opts()).unwrap();
     check(
+        "particle-friction",
         &d,
         "particle-friction",
         "tangential_restitution",
@@ -427,7 +366,14 @@ fn air_and_highpass_are_resolved_with_a_locked_granulate() {
         ..harmonics_only()
     };
     let d = diagnose_shaker(&full, Some(&[locked]), &e, &o).unwrap();
-    check(&d, "air-damping", "air_damping_n_s_m", c, true);
+    check(
+        "air-damping",
+        &d,
+        "air-damping",
+        "air_damping_n_s_m",
+        c,
+        true,
+    );
     assert!(
         !d.ambiguous_with
             .iter()

@@ -184,6 +184,38 @@ pub struct Recording {
     pub truth_power_w: Option<f64>,
 }
 
+impl Recording {
+    /// The force and acceleration records of a simulation of the driven
+    /// experiment `exp` with bead-arrangement seed `seed`, with their
+    /// collision-loss truth: the simulated measurement the diagnosis is
+    /// tested on. Errors: an experiment without a `[drive]`, and whatever
+    /// the simulator rejects.
+    pub fn simulate(exp: &Experiment, seed: u64, name: &str) -> Result<Recording> {
+        let mut e = exp.clone();
+        e.run.seed = seed;
+        let run = crate::sim::simulate(&e, &Default::default())?;
+        let s = run.shaker.ok_or_else(|| {
+            Error::param(
+                "drive",
+                format!(
+                    "experiment `{}` has no [drive] section: no shaker records",
+                    e.name
+                ),
+            )
+        })?;
+        let dt = 1.0 / e.run.sample_hz;
+        let t0 = s.t_s.first().copied().unwrap_or(0.0);
+        Ok(Recording {
+            name: name.into(),
+            force: Signal::new(t0, dt, s.force_n),
+            accel: Signal::new(t0, dt, s.accel_m_s2),
+            drive_hint_hz: None,
+            amplitude_hint_m: None,
+            truth_power_w: s.truth.map(|t| t.power_w),
+        })
+    }
+}
+
 /// Options of [`diagnose_shaker`].
 #[derive(Debug, Clone)]
 pub struct ShakerDiagnoseOptions {
