@@ -488,19 +488,22 @@ pub fn diagnose_shaker(
     // after every real recording (the per-recording outputs skip them).
     let mut quiet_notes = Vec::new();
     if opts.quiet_intervals {
-        for (p, r) in prepared.clone().iter().zip(recordings) {
-            match quiet_prepared(p, r) {
+        let quiet: Vec<(String, Option<(Prepared, f64)>)> = prepared
+            .iter()
+            .zip(recordings)
+            .map(|(p, r)| (p.name.clone(), quiet_prepared(p, r)))
+            .collect();
+        for (name, q) in quiet {
+            match q {
                 Some((q, frac)) => {
                     quiet_notes.push(format!(
-                        "{}: {:.0} % of the samples are bead-free and serve as an internal empty reference",
-                        p.name,
+                        "{name}: {:.0} % of the samples are bead-free and serve as an internal empty reference",
                         100.0 * frac
                     ));
                     prepared.push(q);
                 }
                 None => quiet_notes.push(format!(
-                    "{}: too few bead-free samples (or their residual is not white noise) for an internal empty reference",
-                    p.name
+                    "{name}: too few bead-free samples (or their residual is not white noise) for an internal empty reference"
                 )),
             }
         }
