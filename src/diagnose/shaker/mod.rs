@@ -414,7 +414,7 @@ struct Prepared {
     name: String,
     empty: bool,
     /// The bead-free samples of a full recording (an internal empty
-    /// reference: fundamental only).
+    /// reference: fundamental only; `empty` is set too).
     quiet: bool,
     drive_hz: f64,
     amplitude_m: f64,
@@ -513,7 +513,7 @@ pub fn diagnose_shaker(
     let mut keys: Vec<DriveKey> = Vec::new();
     let mut key_of: Vec<Option<usize>> = Vec::new();
     for p in &prepared {
-        if p.empty || p.quiet {
+        if p.empty {
             key_of.push(None);
             continue;
         }
@@ -625,7 +625,7 @@ pub fn diagnose_shaker(
             Decision::Unexplained
         }
     };
-    let have_full = prepared.iter().any(|p| !p.empty && !p.quiet);
+    let have_full = prepared.iter().any(|p| !p.empty);
     let want_friction = have_full
         && beta0 < FRICTION_BETA_MAX - 0.05
         && match opts.friction {
