@@ -83,3 +83,101 @@ fn simulate_render_track_recovers_box_trajectory() {
     );
     assert!(rms_px <= 0.1, "box RMS {rms_px} px");
 }
+
+/// Rows of `path` (a CSV with a header) as the columns `cols`, by name.
+fn read_cols(path: &Path, cols: &[&str]) -> Vec<Vec<f64>> {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let idx: Vec<usize> = cols
+        .iter()
+        .map(|c| head.iter().position(|h| h == c).unwrap())
+        .collect();
+    lines
+        .map(|l| {
+            let v: Vec<&str> = l.split(',').collect();
+            idx.iter().map(|&i| v[i].parse().unwrap()).collect()
+        })
+        .collect()
+}
+
+/// Beads in a pile, seen through the box's walls and in front of and behind
+/// each other (bannerman2011, 0.1 s, two arrangements): the tracker finds
+/// the beads at least half visible, against the dark walls and the other
+/// beads. The single-background fit with symmetric masks found 0.637 and
+/// 0.633 of them; per-octant backgrounds and masks only by the beads in front
+/// find 0.899 and 0.812 (measured), all detections true.
+#[test]
+fn beads_in_a_pile_are_found() {
+    use gdamp::track::score::{score_circles, Circle};
+    use std::collections::BTreeMap;
+    let tmp = tempfile::tempdir().unwrap();
+    let p = |d: &Path| d.to_str().unwrap().to_string();
+    for seed in ["1", "5"] {
+        let (sim, frames, out) = (
+            tmp.path().join(format!("sim{seed}")),
+            tmp.path().join(format!("frames{seed}")),
+            tmp.path().join(format!("out{seed}")),
+        );
+        gdamp(&[
+            "simulate",
+            "--preset",
+            "bannerman2011",
+            "--particles",
+            "--duration-s",
+            "0.1",
+            "--seed",
+            seed,
+            "--out",
+            &p(&sim),
+        ]);
+        gdamp(&["render", &p(&sim), "--out", &p(&frames)]);
+        gdamp(&["track", &p(&frames), "--out", &p(&out)]);
+        let truth = read_cols(
+            &frames.join("truth.csv"),
+            &["frame", "x_px", "y_px", "r_px", "visible_fraction"],
+        );
+        let found = read_cols(
+            &out.join("detections.csv"),
+            &["frame", "x_px", "y_px", "r_px"],
+        );
+        let c = |r: &[f64]| Circle {
+            x_px: r[1],
+            y_px: r[2],
+            r_px: r[3],
+        };
+        type Frame = (Vec<(Circle, f64)>, Vec<Circle>);
+        let mut per: BTreeMap<i64, Frame> = BTreeMap::new();
+        for r in &truth {
+            per.entry(r[0] as i64).or_default().0.push((c(r), r[4]));
+        }
+        for r in &found {
+            per.entry(r[0] as i64).or_default().1.push(c(r));
+        }
+        let (mut n_half, mut hit_half, mut n_full, mut hit_full) = (0, 0, 0, 0);
+        let (mut n_found, mut n_true_match) = (0, 0);
+        for (t, f) in per.values() {
+            let sel = |lo: f64| -> Vec<Circle> {
+                t.iter().filter(|(_, v)| *v >= lo).map(|p| p.0).collect()
+            };
+            let (half, full) = (sel(0.5), sel(0.9));
+            n_half += half.len();
+            hit_half += score_circles(f, &half, 0.5).n_matched;
+            n_full += full.len();
+            hit_full += score_circles(f, &full, 0.5).n_matched;
+            n_found += f.len();
+            n_true_match += score_circles(f, &sel(0.0), 0.5).n_matched;
+        }
+        let recall_half = hit_half as f64 / n_half as f64;
+        let recall_full = hit_full as f64 / n_full as f64;
+        let precision = n_true_match as f64 / n_found as f64;
+        eprintln!(
+            "seed {seed}: recall {recall_half:.4} of {n_half} beads >= half visible, \
+             {recall_full:.4} of {n_full} >= 0.9 visible, precision {precision:.4}"
+        );
+        assert!(n_half > 500, "{n_half}");
+        assert!(recall_half >= 0.75, "seed {seed}: recall {recall_half}");
+        assert!(recall_full >= 0.9, "seed {seed}: recall {recall_full}");
+        assert!(precision >= 0.98, "seed {seed}: precision {precision}");
+    }
+}

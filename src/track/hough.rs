@@ -23,14 +23,24 @@
 //!    lists them), not the whole map. The coarse centre is the vote-weighted
 //!    mean of the accumulator around the peak.
 //! 5. **Refine.** A Gauss-Newton fit, with Huber weights, of a disc image model
-//!    `B + A * clamp((r - rho)/w + 1/2, 0, 1)` (rho: distance of the pixel centre
-//!    from (cx, cy)) to the pixels of an annulus around the rim; pixels on or
-//!    inside a neighbouring detection are masked, so touching and half-hidden
-//!    discs keep the part of their rim that is theirs. The ramp is the exact
-//!    coverage of an axis-aligned straight edge when w = 1 px; w is fitted so that
-//!    blurred edges fit too. Candidates whose fit fails (no contrast, wrong
-//!    sign, drift by more than half a radius, radius outside the range) are
-//!    dropped.
+//!    `B_o + (L - B_o) * clamp((r - rho)/w + 1/2, 0, 1)` (rho: distance of the
+//!    pixel centre from (cx, cy)) to the pixels of an annulus around the rim.
+//!    The disc level L, centre, radius and edge width w are shared; the
+//!    background B_o = B + b_o is the disc's common one plus a deviation of
+//!    each octant (45-degree sector), tied to 0 by a weak prior, so that a disc
+//!    whose surroundings differ around its rim (a wall, other discs, uneven
+//!    light) fits each part with its own background, and an octant where the
+//!    surroundings match the disc (contrast of the wrong sign) leaves the fit.
+//!    Pixels on or inside a neighbouring detection are masked, so touching and
+//!    half-hidden discs keep the part of their rim that is theirs; a neighbour
+//!    the disc clearly lies in front of (its rim shows inside the neighbour,
+//!    the neighbour's does not show inside it) does not mask it. The ramp is
+//!    the exact coverage of an axis-aligned straight edge when w = 1 px; w is
+//!    fitted so that blurred edges fit too. Candidates whose fit fails are
+//!    dropped: fewer than three octants whose own pixels show a contrast of
+//!    the disc's sign 6 standard errors clear of the noise, drift by more than
+//!    half a radius, a radius outside the range, or an edge as wide as half
+//!    the radius (a diffuse glow, not a rim).
 //!
 //! Coordinates follow the crate's image convention: pixel (col c, row r) is
 //! centred at (c, r), x right, y down.
@@ -1235,7 +1245,7 @@ pub(crate) fn refine_all_reference(
         let all: Vec<(f64, f64, f64)> = coarse
             .iter()
             .enumerate()
-            .filter(|&(j, o)| j != i && near(o, d))
+            .filter(|&(j, o)| j != i && near(o, d) && !in_front(frame, d, o))
             .map(|(_, o)| (o.x_px, o.y_px, o.r_px))
             .collect();
         let alone = all.is_empty();
@@ -1243,7 +1253,9 @@ pub(crate) fn refine_all_reference(
             let strong: Vec<(f64, f64, f64)> = coarse
                 .iter()
                 .enumerate()
-                .filter(|&(j, o)| j != i && stronger(o, d, i, j) && near(o, d))
+                .filter(|&(j, o)| {
+                    j != i && stronger(o, d, i, j) && near(o, d) && !in_front(frame, d, o)
+                })
                 .map(|(_, o)| (o.x_px, o.y_px, o.r_px))
                 .collect();
             (strong.len() < all.len())
@@ -1266,7 +1278,7 @@ pub(crate) fn refine_all_reference(
         let neigh: Vec<(f64, f64, f64)> = pass1
             .iter()
             .enumerate()
-            .filter(|&(j, o)| j != i && near(&o.0, d))
+            .filter(|&(j, o)| j != i && near(&o.0, d) && !in_front(frame, d, &o.0))
             .map(|(_, o)| (o.0.x_px, o.0.y_px, o.0.r_px))
             .collect();
         if *alone && neigh.is_empty() {
@@ -1316,13 +1328,122 @@ pub(crate) fn median_of(v: &mut [f64]) -> Option<f64> {
     Some(v[m])
 }
 
-/// Gauss-Newton fit of the disc model around one coarse circle.
+/// Sectors of the disc model: the background is fitted in each eighth of the
+/// circle around the gathering point, as the disc's common background plus
+/// the octant's own deviation.
+pub(crate) const OCTANTS: usize = 8;
+
+/// Octants an accepted disc must stand out in: three eighths of its rim
+/// (a bead half hidden by others, or against a wall of its own shade over part
+/// of its rim, keeps about half).
+pub(crate) const MIN_OCTANTS: usize = 3;
+
+/// Pixels an octant needs in its outer ring to start from its own background.
+pub(crate) const MIN_SIDE_PX: f64 = 3.0;
+
+/// Weight of the prior that ties an octant's background to the disc's
+/// common one, in pixels: an octant with many pixels outside the rim fits
+/// its own background, one whose outside is hidden (by neighbours' masks)
+/// keeps close to the common background.
+pub(crate) const OCTANT_PRIOR_PX: f64 = 2.0;
+
+/// Standard errors an octant's contrast must exceed to count as standing
+/// out from the noise.
+pub(crate) const MIN_CONTRAST_SE: f64 = 6.0;
+
+/// Whether an octant's contrast `c` (of the disc's sign) stands out from the
+/// residual noise `scale`: by [`MIN_CONTRAST_SE`] standard errors of the
+/// difference of the mean levels of its `n_in` pixels inside and `n_out`
+/// outside the rim (weighted counts).
+#[inline]
+pub(crate) fn significant(c: f64, scale: f64, n_in: f64, n_out: f64) -> bool {
+    n_in > 0.0 && n_out > 0.0 && c >= MIN_CONTRAST_SE * scale * (1.0 / n_in + 1.0 / n_out).sqrt()
+}
+
+/// The contrast an octant's own pixels show: the model's contrast `c` (of
+/// the disc's sign `sign`) plus the difference of the octant's weighted mean
+/// residuals inside and outside the rim (`res_in / n_in`, `res_out /
+/// n_out`). The disc level is common to all octants, so an octant whose
+/// inside is not the disc's (a circle through a disc and the background
+/// beside it) has the model's contrast but not the pixels'.
+#[inline]
+pub(crate) fn octant_contrast(
+    c: f64,
+    sign: f64,
+    res_in: f64,
+    res_out: f64,
+    n_in: f64,
+    n_out: f64,
+) -> f64 {
+    if n_in <= 0.0 || n_out <= 0.0 {
+        return 0.0;
+    }
+    c + sign * (res_in / n_in - res_out / n_out)
+}
+
+/// The octant of the offset (dx, dy): 45-degree sectors told apart by the
+/// signs of dx and dy and by which is larger in size, so without
+/// trigonometry and exactly the same wherever it is computed.
+#[inline(always)]
+pub(crate) fn octant(dx: f64, dy: f64) -> usize {
+    4 * (dy < 0.0) as usize + 2 * (dx < 0.0) as usize + (dy.abs() > dx.abs()) as usize
+}
+
+/// The starting levels of the disc model from the pixels of `px` (gathered
+/// around `(cx, cy)`, octants `oct`): the medians of the outer ring
+/// `r + 1.5 ..= r + 3` (background B) and of the inner ring
+/// `r - 4.5 ..= r - 1.5` (disc level L; the annulus the first gathering
+/// covers), and each octant's outer-ring median less B (0 for an octant with
+/// fewer than [`MIN_SIDE_PX`] pixels there). `None` if a ring is empty.
+pub(crate) fn start_levels_reference(
+    px: &[(f64, f64, f64)],
+    oct: &[usize],
+    cx: f64,
+    cy: f64,
+    r: f64,
+) -> Option<(f64, f64, [f64; OCTANTS])> {
+    let mut outer: [Vec<f64>; OCTANTS] = Default::default();
+    let (mut all_out, mut all_in) = (Vec::new(), Vec::new());
+    let (o_lo, o_hi) = ((r + 1.5).powi(2), (r + 3.0).powi(2));
+    let (i_lo, i_hi) = ((r - 4.5).max(0.0).powi(2), (r - 1.5).max(0.0).powi(2));
+    for (&(x, y, v), &o) in px.iter().zip(oct) {
+        let d2 = (x - cx).powi(2) + (y - cy).powi(2);
+        if d2 >= o_lo && d2 <= o_hi {
+            outer[o].push(v);
+            all_out.push(v);
+        }
+        if d2 >= i_lo && d2 <= i_hi {
+            all_in.push(v);
+        }
+    }
+    let bg = median_of(&mut all_out)?;
+    let level = median_of(&mut all_in)?;
+    let mut dev = [0.0; OCTANTS];
+    for (d, v) in dev.iter_mut().zip(outer.iter_mut()) {
+        if v.len() as f64 >= MIN_SIDE_PX {
+            *d = median_of(v)? - bg;
+        }
+    }
+    Some((bg, level, dev))
+}
+
+/// Gauss-Newton fit of the disc model around one coarse circle: centre,
+/// radius, edge width and disc level L shared, and a background of its own
+/// in each octant, B + b_o (`B + b_o + (L - B - b_o) * e(rho)`), so that a
+/// disc whose surroundings differ around its rim (a wall, other discs,
+/// uneven light) fits each part with its own background. A prior of
+/// [`OCTANT_PRIOR_PX`] pixels ties each b_o to 0. An octant takes part while
+/// its contrast L - B - b_o has the disc's sign.
+///
+/// The normal equations are those of all 6 + 8 parameters, solved directly
+/// (the fast path eliminates the octants' deviations first).
 fn refine_disc_reference(
     frame: &GrayFrame,
     d: &Detection,
     neigh: &[(f64, f64, f64)],
     opts: &HoughOptions,
 ) -> Option<Detection> {
+    const NP: usize = 6 + OCTANTS;
     let (mut cx, mut cy, mut r) = (d.x_px, d.y_px, d.r_px);
     let sign = if d.polarity == Polarity::Dark {
         -1.0
@@ -1330,15 +1451,7 @@ fn refine_disc_reference(
         1.0
     };
     let mut px: Vec<(f64, f64, f64)> = Vec::new();
-    // initial levels: medians outside and inside the rim
-    gather_reference(frame, cx, cy, r + 1.5, r + 3.0, neigh, &mut px);
-    let mut bg = median_of(&mut px.iter().map(|p| p.2).collect::<Vec<_>>())?;
-    gather_reference(frame, cx, cy, 0.0, (r - 1.5).max(0.8), neigh, &mut px);
-    let inner = median_of(&mut px.iter().map(|p| p.2).collect::<Vec<_>>())?;
-    let mut amp = inner - bg;
-    if amp * sign <= 0.0 {
-        return None;
-    }
+    let mut oct: Vec<usize> = Vec::new();
     let mut wr = 1.0f64;
     let mut scale = f64::INFINITY;
     // the pixels are gathered once around the start, wide enough for the
@@ -1347,26 +1460,50 @@ fn refine_disc_reference(
     // annulus, which fits 8 px motion blur better (centre RMS 0.018 against
     // 0.020 px with the whole band, 1200 discs)
     let margin = 2.0;
-    let mut gathered_at = (cx, cy, r);
     let gather_band = |r: f64, wr: f64| (r - 1.5 - wr - margin, r + 1.5 + wr + margin);
-    let (lo, hi) = gather_band(r, wr);
-    gather_reference(frame, cx, cy, lo, hi, neigh, &mut px);
+    let mut gathered_at = (cx, cy, r);
+    let regather = |px: &mut Vec<(f64, f64, f64)>, oct: &mut Vec<usize>, cx, cy, r, wr| {
+        let (lo, hi) = gather_band(r, wr);
+        gather_reference(frame, cx, cy, lo, hi, neigh, px);
+        oct.clear();
+        oct.extend(px.iter().map(|p| octant(p.0 - cx, p.1 - cy)));
+    };
+    regather(&mut px, &mut oct, cx, cy, r, wr);
+    // initial levels: medians outside and inside the rim
+    let (mut bg, mut level, mut dev) = start_levels_reference(&px, &oct, cx, cy, r)?;
+    if (level - bg) * sign <= 0.0 {
+        return None;
+    }
+    let contrast = |level: f64, bg: f64, dev: f64| (level - bg - dev) * sign;
+    let mut active = [false; OCTANTS];
+    for o in 0..OCTANTS {
+        active[o] = contrast(level, bg, dev[o]) > 0.0;
+    }
+    if active.iter().filter(|&&a| a).count() < MIN_OCTANTS {
+        return None;
+    }
     let mut res: Vec<f64> = Vec::with_capacity(px.len());
-    let mut rows: Vec<[f64; 6]> = Vec::with_capacity(px.len());
+    let mut rows: Vec<(usize, [f64; 7])> = Vec::with_capacity(px.len());
+    // the octants' weighted pixel counts inside and outside the rim, of the
+    // last iteration
+    let (mut inside, mut outside) = ([0.0f64; OCTANTS], [0.0f64; OCTANTS]);
+    // and their weighted residual sums
+    let (mut res_in, mut res_out) = ([0.0f64; OCTANTS], [0.0f64; OCTANTS]);
+    // the last step of the centre
+    let mut last = (0.0f64, 0.0f64);
     for iter in 0..15 {
         let band = 1.5 + wr;
         let (g0, g1, g2) = gathered_at;
         if ((cx - g0).powi(2) + (cy - g1).powi(2)).sqrt() + (r - g2).abs() > margin - 0.25 {
-            let (lo, hi) = gather_band(r, wr);
-            gather_reference(frame, cx, cy, lo, hi, neigh, &mut px);
+            regather(&mut px, &mut oct, cx, cy, r, wr);
             gathered_at = (cx, cy, r);
         }
         res.clear();
         rows.clear();
-        for &(x, y, v) in &px {
+        for (&(x, y, v), &o) in px.iter().zip(&oct) {
             let (dx, dy) = (x - cx, y - cy);
             let rho = (dx * dx + dy * dy).sqrt();
-            if (rho - r).abs() > band || rho < 1e-9 {
+            if !active[o] || (rho - r).abs() > band || rho < 1e-9 {
                 continue;
             }
             let u = (r - rho) / wr;
@@ -1377,9 +1514,12 @@ fn refine_disc_reference(
             } else {
                 (u + 0.5, 1.0)
             };
-            res.push(v - (bg + amp * e));
+            let amp = level - bg - dev[o];
+            res.push(v - (bg + dev[o] + amp * e));
             let g = amp * de / wr;
-            rows.push([g * dx / rho, g * dy / rho, g, 1.0, e, -amp * de * u / wr]);
+            // (cx, cy, r, w, L, B, b_o)
+            let row = [g * dx / rho, g * dy / rho, g, -g * u, e, 1.0 - e, 1.0 - e];
+            rows.push((o, row));
         }
         if rows.len() < 12 {
             return None;
@@ -1391,39 +1531,71 @@ fn refine_disc_reference(
             scale = (1.4826 * median_of(&mut absr)?).max(1e-6 * frame.max_level());
         }
         let kh = 2.0 * scale;
-        let mut jtj = [[0.0f64; 6]; 6];
-        let mut jtr = [0.0f64; 6];
-        for (j, &rv) in rows.iter().zip(&res) {
+        let mut jtj = nalgebra::DMatrix::<f64>::zeros(NP, NP);
+        let mut jtr = nalgebra::DVector::<f64>::zeros(NP);
+        (inside, outside) = ([0.0; OCTANTS], [0.0; OCTANTS]);
+        (res_in, res_out) = ([0.0; OCTANTS], [0.0; OCTANTS]);
+        for (&(o, j), &rv) in rows.iter().zip(&res) {
             let wt = if rv.abs() <= kh { 1.0 } else { kh / rv.abs() };
-            for a in 0..6 {
-                let wa = wt * j[a];
-                jtr[a] += wa * rv;
-                for b in a..6 {
-                    jtj[a][b] += wa * j[b];
+            inside[o] += wt * j[4] * j[4];
+            outside[o] += wt * j[5] * j[5];
+            res_in[o] += wt * j[4] * rv;
+            res_out[o] += wt * j[5] * rv;
+            let idx = [0, 1, 2, 3, 4, 5, 6 + o];
+            for a in 0..7 {
+                jtr[idx[a]] += wt * j[a] * rv;
+                for b in 0..7 {
+                    jtj[(idx[a], idx[b])] += wt * j[a] * j[b];
                 }
             }
         }
-        #[allow(clippy::needless_range_loop)] // mirror the upper triangle
-        for a in 0..6 {
-            for b in 0..a {
-                jtj[a][b] = jtj[b][a];
+        for o in 0..OCTANTS {
+            let k = 6 + o;
+            if active[o] {
+                // the prior: OCTANT_PRIOR_PX b_o^2 added to the sum of squares
+                jtj[(k, k)] += OCTANT_PRIOR_PX;
+                jtr[k] -= OCTANT_PRIOR_PX * dev[o];
+            } else {
+                jtj.row_mut(k).fill(0.0);
+                jtj.column_mut(k).fill(0.0);
+                jtj[(k, k)] = 1.0;
+                jtr[k] = 0.0;
             }
-            jtj[a][a] *= 1.0 + 1e-6;
-            jtj[a][a] += 1e-12;
         }
-        let delta = solve6(jtj, jtr)?;
+        for a in 0..NP {
+            jtj[(a, a)] *= 1.0 + 1e-6;
+            jtj[(a, a)] += 1e-12;
+        }
+        let delta = jtj.cholesky()?.solve(&jtr);
+        if delta.iter().any(|v| !v.is_finite()) {
+            return None;
+        }
         // limit the step so one iteration cannot jump off the disc
         let step = (delta[0] * delta[0] + delta[1] * delta[1])
             .sqrt()
             .max(delta[2].abs());
         let lim = 0.25 * r.max(4.0);
-        let f = if step > lim { lim / step } else { 1.0 };
+        // and halve a step that turns the centre back: the piecewise-linear
+        // ramp can make the iteration hop between two points
+        let back = iter >= 2 && delta[0] * last.0 + delta[1] * last.1 < 0.0;
+        let f = if step > lim { lim / step } else { 1.0 } * if back { 0.5 } else { 1.0 };
+        last = (f * delta[0], f * delta[1]);
         cx += f * delta[0];
         cy += f * delta[1];
         r += f * delta[2];
-        bg += f * delta[3];
-        amp += f * delta[4];
-        wr = (wr + f * delta[5]).clamp(0.3, (0.5 * r).max(0.3));
+        wr = (wr + f * delta[3]).clamp(0.3, (0.5 * r).max(0.3));
+        level += f * delta[4];
+        bg += f * delta[5];
+        for o in 0..OCTANTS {
+            if active[o] {
+                dev[o] += f * delta[6 + o];
+                // an edge of the other sign is not this disc's rim
+                active[o] = contrast(level, bg, dev[o]) > 0.0;
+            }
+        }
+        if active.iter().filter(|&&a| a).count() < MIN_OCTANTS {
+            return None;
+        }
         if !(cx.is_finite() && cy.is_finite() && r > 0.5) {
             return None;
         }
@@ -1434,8 +1606,18 @@ fn refine_disc_reference(
     let moved = ((cx - d.x_px).powi(2) + (cy - d.y_px).powi(2)).sqrt();
     let in_range = r >= opts.radius_min_px - 1.0 && r <= opts.radius_max_px + 1.0;
     // a disc must stand out from the residual noise of its own fit (a ghost
-    // in an empty gap fits with zero contrast)
-    if amp * sign < 3.0 * scale || moved > 0.5 * d.r_px || !in_range {
+    // in an empty gap fits with zero contrast) over enough of its rim
+    let strong = (0..OCTANTS)
+        .filter(|&o| {
+            let c = contrast(level, bg, dev[o]);
+            let seen = octant_contrast(c, sign, res_in[o], res_out[o], inside[o], outside[o]);
+            active[o] && significant(seen, scale, inside[o], outside[o])
+        })
+        .count();
+    // an edge grown as wide as its bound (half the radius) is a diffuse glow
+    // (a halo, shading), not a rim
+    let diffuse = wr >= 0.999 * (0.5 * r).max(0.3);
+    if strong < MIN_OCTANTS || moved > 0.5 * d.r_px || !in_range || diffuse {
         return None;
     }
     Some(Detection {
@@ -1445,6 +1627,108 @@ fn refine_disc_reference(
         score: d.score,
         polarity: d.polarity,
     })
+}
+
+/// The frame's level at the pixel nearest (x, y), or `None` outside the frame.
+#[inline]
+fn nearest(frame: &GrayFrame, x: f64, y: f64) -> Option<f64> {
+    let (c, r) = (x + 0.5, y + 0.5);
+    // truncation is the floor for the non-negative values let through
+    (c >= 0.0 && r >= 0.0 && c < frame.width as f64 && r < frame.height as f64)
+        .then(|| frame.get(c as usize, r as usize))
+}
+
+/// How clearly the rim of `a` shows where it runs inside the disc of `b`:
+/// the median, over points 1 px apart on that arc (those at least 2 px inside
+/// `b`), of the level difference across the rim (the pixels nearest 1.5 px
+/// inside and 1.5 px outside), in absolute value. `None` if fewer than 5
+/// points.
+fn rim_inside(frame: &GrayFrame, a: &Detection, b: &Detection) -> Option<f64> {
+    let (dx, dy) = (b.x_px - a.x_px, b.y_px - a.y_px);
+    let d = dx.hypot(dy);
+    let big_r = b.r_px - 2.0;
+    if big_r <= 0.0 || d <= 1e-9 || a.r_px <= 0.0 {
+        return None;
+    }
+    // the rim point at angle t from the direction to b is within big_r of
+    // b's centre where cos t >= (d^2 + r_a^2 - big_r^2) / (2 d r_a)
+    let cos_min = (d * d + a.r_px * a.r_px - big_r * big_r) / (2.0 * d * a.r_px);
+    if cos_min >= 1.0 {
+        return None;
+    }
+    let half = cos_min.max(-1.0).acos();
+    let step = 1.0 / a.r_px;
+    let n = (half / step) as i64;
+    if 2 * n + 1 < 5 {
+        return None;
+    }
+    // the arc's points from angle -n step to n step, by rotation
+    let (s0, c0) = (-(n as f64) * step).sin_cos();
+    let (mut ux, mut uy) = ((dx * c0 - dy * s0) / d, (dx * s0 + dy * c0) / d);
+    let (ss, cs) = step.sin_cos();
+    let mut diffs = Vec::with_capacity(2 * n as usize + 1);
+    for _ in -n..=n {
+        let at = |e: f64| {
+            nearest(
+                frame,
+                a.x_px + (a.r_px + e) * ux,
+                a.y_px + (a.r_px + e) * uy,
+            )
+        };
+        if let (Some(i), Some(o)) = (at(-1.5), at(1.5)) {
+            diffs.push((i - o).abs());
+        }
+        (ux, uy) = (ux * cs - uy * ss, ux * ss + uy * cs);
+    }
+    if diffs.len() < 5 {
+        return None;
+    }
+    median_of(&mut diffs)
+}
+
+/// Whether disc `a` is clearly in front of the overlapping disc `b`: where
+/// one disc hides part of another, the boundary between them is the front
+/// disc's rim, so the rim of `a` shows inside `b` and that of `b` does not
+/// show inside `a`. Clearly: the level step across the rim of `a` is at
+/// least 3 times that across the rim of `b` (which, hidden, is noise). Discs
+/// of one shade show neither and are not ordered.
+pub(crate) fn in_front(frame: &GrayFrame, a: &Detection, b: &Detection) -> bool {
+    if dist2(a, b) >= (a.r_px + b.r_px).powi(2) {
+        return false;
+    }
+    match (rim_inside(frame, a, b), rim_inside(frame, b, a)) {
+        (Some(ca), Some(cb)) => ca > 3.0 * cb,
+        _ => false,
+    }
+}
+
+/// [`in_front`] for pairs of one list of detections, each pair computed
+/// once (the two passes of the fast refinement ask for every pair twice).
+#[derive(Default)]
+pub(crate) struct FrontCache {
+    seen: CellMap<(u32, u32), (bool, bool)>,
+}
+
+impl FrontCache {
+    /// Whether `v[i]` is clearly in front of `v[j]`.
+    pub(crate) fn in_front(
+        &mut self,
+        frame: &GrayFrame,
+        v: &[Detection],
+        i: usize,
+        j: usize,
+    ) -> bool {
+        let (a, b) = (i.min(j), i.max(j));
+        let (ab, ba) = *self
+            .seen
+            .entry((a as u32, b as u32))
+            .or_insert_with(|| (in_front(frame, &v[a], &v[b]), in_front(frame, &v[b], &v[a])));
+        if i == a {
+            ab
+        } else {
+            ba
+        }
+    }
 }
 
 /// Squared distance between two detections' centres (px^2).
@@ -1458,15 +1742,6 @@ fn masked(x: f64, y: f64, neigh: &[(f64, f64, f64)]) -> bool {
     neigh
         .iter()
         .any(|&(nx, ny, nr)| (x - nx).powi(2) + (y - ny).powi(2) < (nr + 1.0).powi(2))
-}
-
-/// Solves a symmetric positive definite 6x6 system by Cholesky.
-pub(crate) fn solve6(a: [[f64; 6]; 6], b: [f64; 6]) -> Option<[f64; 6]> {
-    let m = nalgebra::Matrix6::from_fn(|i, j| a[i][j]);
-    let v = nalgebra::Vector6::from_column_slice(&b);
-    let x = m.cholesky()?.solve(&v);
-    let out = [x[0], x[1], x[2], x[3], x[4], x[5]];
-    out.iter().all(|v| v.is_finite()).then_some(out)
 }
 
 /// An accumulator peak for tests: (x_px, y_px, 3x3 votes).
