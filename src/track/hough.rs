@@ -270,8 +270,11 @@ fn sobel_noise<T: Level>(px: &[T], w: usize, h: usize) -> f64 {
     if w < 3 || h < 3 {
         return 0.0;
     }
-    // |gx| <= 4 * max level; 8-bit levels count in a small table at once
-    let mut hist: Vec<u32> = vec![0; if T::NARROW { 4 * 255 + 1 } else { 0 }];
+    // |gx| <= 4 * max level; 8-bit levels count in a small table at once,
+    // in four interleaved tables (consecutive values that fall in one bin
+    // would otherwise wait for each other's count), summed at the end
+    const NB: usize = 4 * 255 + 1;
+    let mut hist4: Vec<u32> = vec![0; if T::NARROW { 4 * NB } else { 0 }];
     let mut vals: Vec<i32> = Vec::new();
     let mut row_abs: Vec<u16> = Vec::new();
     let mut n = 0usize;
@@ -290,8 +293,18 @@ fn sobel_noise<T: Level>(px: &[T], w: usize, h: usize) -> f64 {
                     - (up[c - 1].i() + 2 * mid[c - 1].i() + dn[c - 1].i());
                 gx.unsigned_abs() as u16
             }));
-            for &g in &row_abs {
-                hist[g as usize] += 1;
+            let (h0, rest) = hist4.split_at_mut(NB);
+            let (h1, rest) = rest.split_at_mut(NB);
+            let (h2, h3) = rest.split_at_mut(NB);
+            let mut quads = row_abs.chunks_exact(4);
+            for q in &mut quads {
+                h0[q[0] as usize] += 1;
+                h1[q[1] as usize] += 1;
+                h2[q[2] as usize] += 1;
+                h3[q[3] as usize] += 1;
+            }
+            for &g in quads.remainder() {
+                h0[g as usize] += 1;
             }
         } else {
             for c in 1..w - 1 {
@@ -306,13 +319,18 @@ fn sobel_noise<T: Level>(px: &[T], w: usize, h: usize) -> f64 {
     if n == 0 {
         return 0.0;
     }
-    if !T::NARROW {
+    let hist: Vec<u32> = if T::NARROW {
+        (0..NB)
+            .map(|v| hist4[v] + hist4[NB + v] + hist4[2 * NB + v] + hist4[3 * NB + v])
+            .collect()
+    } else {
         let top = vals.iter().copied().max().unwrap_or(0) as usize;
-        hist = vec![0u32; top + 1];
+        let mut hist = vec![0u32; top + 1];
         for &v in &vals {
             hist[v as usize] += 1;
         }
-    }
+        hist
+    };
     let mid = n / 2;
     let mut seen = 0usize;
     let mut m = hist.len().saturating_sub(1);
@@ -432,11 +450,13 @@ fn edge_map_u8_body(px: &[u8], w: usize, h: usize, thr_raw: f64) -> EdgeMap {
     EdgeMap { edges, row_start }
 }
 
-/// The 8-bit edge map with AVX2 intrinsics: 16 pixels at a time, the Sobel
+/// The 8-bit edge map with AVX2 intrinsics, 32 pixels at a time: the Sobel
 /// components in 16-bit lanes, the squared magnitude of each pixel by one
 /// multiply-add of its interleaved (gx, gy) pair, compared with the threshold
-/// and packed to a bit mask. Only chunks with an edge store their components.
-/// The same integers as [`edge_map_typed`], so the same edges.
+/// and packed to one mask bit per pixel. A row's components go to a row
+/// buffer and its mask bits to a row bit set (stores without branches), then
+/// the set bits are visited by their trailing zeros and written as edges.
+/// The same integers as [`edge_map_typed`], so the same edges in the same order.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn edge_map_u8_avx2(px: &[u8], w: usize, h: usize, thr_raw: f64) -> EdgeMap {
@@ -444,77 +464,131 @@ unsafe fn edge_map_u8_avx2(px: &[u8], w: usize, h: usize, thr_raw: f64) -> EdgeM
     let thr2 = (thr_raw * thr_raw).min(i32::MAX as f64) as i32;
     let mut edges = edge_buffer(w * h / 32);
     let mut row_start = vec![0usize; h + 1];
+    if w < 3 || h < 3 {
+        return EdgeMap { edges, row_start };
+    }
     let tv = _mm256_set1_epi32(thr2);
-    let mut gxs = [0i16; 16];
-    let mut gys = [0i16; 16];
-    for r in 0..h {
+    // interior columns, indexed k = column - 1; the buffers hold whole words
+    let n = w - 2;
+    let words = n.div_ceil(64);
+    let mut gxr = vec![0i16; words * 64];
+    let mut gyr = vec![0i16; words * 64];
+    let mut bits = vec![0u64; words];
+    for r in 1..h - 1 {
         row_start[r] = edges.len();
-        if r == 0 || r + 1 >= h || w < 3 {
-            continue;
-        }
         let (up, mid, dn) = (
             &px[(r - 1) * w..r * w],
             &px[r * w..(r + 1) * w],
             &px[(r + 1) * w..(r + 2) * w],
         );
-        let ld = |row: &[u8], c: usize| -> __m256i {
-            debug_assert!(c + 16 <= row.len());
-            // SAFETY: c + 16 <= row.len(), checked by the loop bound below
-            unsafe { _mm256_cvtepu8_epi16(_mm_loadu_si128(row.as_ptr().add(c) as *const __m128i)) }
-        };
-        let mut c0 = 1usize;
-        // columns c0..c0+16 are interior and the loads reach column c0 + 16
-        while c0 + 16 < w {
-            let (u0, u1, u2) = (ld(up, c0 - 1), ld(up, c0), ld(up, c0 + 1));
-            let (m0, m2) = (ld(mid, c0 - 1), ld(mid, c0 + 1));
-            let (d0, d1, d2) = (ld(dn, c0 - 1), ld(dn, c0), ld(dn, c0 + 1));
-            let right = _mm256_add_epi16(_mm256_add_epi16(u2, d2), _mm256_add_epi16(m2, m2));
-            let left = _mm256_add_epi16(_mm256_add_epi16(u0, d0), _mm256_add_epi16(m0, m0));
-            let gx = _mm256_sub_epi16(right, left);
-            let down = _mm256_add_epi16(_mm256_add_epi16(d0, d2), _mm256_add_epi16(d1, d1));
-            let upper = _mm256_add_epi16(_mm256_add_epi16(u0, u2), _mm256_add_epi16(u1, u1));
-            let gy = _mm256_sub_epi16(down, upper);
-            let lo = _mm256_unpacklo_epi16(gx, gy);
-            let hi = _mm256_unpackhi_epi16(gx, gy);
-            let clo = _mm256_cmpgt_epi32(_mm256_madd_epi16(lo, lo), tv);
-            let chi = _mm256_cmpgt_epi32(_mm256_madd_epi16(hi, hi), tv);
-            // unpack and pack both work within 128-bit halves: pixel order again
-            let m16 = _mm256_packs_epi32(clo, chi);
-            let mut mask = _mm256_movemask_epi8(m16) as u32;
-            if mask != 0 {
-                _mm256_storeu_si256(gxs.as_mut_ptr() as *mut __m256i, gx);
-                _mm256_storeu_si256(gys.as_mut_ptr() as *mut __m256i, gy);
-                while mask != 0 {
-                    // two mask bits per pixel
-                    let k = (mask.trailing_zeros() / 2) as usize;
-                    mask &= !(3u32 << (2 * k));
-                    edges.push(Edge {
-                        x: (c0 + k) as u32,
-                        y: r as u32,
-                        gx: gxs[k] as i32,
-                        gy: gys[k] as i32,
-                    });
+        // 16 columns from c: zero-extended to 16-bit lanes
+        macro_rules! ld {
+            ($row:expr, $c:expr) => {{
+                let c: usize = $c;
+                debug_assert!(c + 16 <= $row.len());
+                // SAFETY: c + 16 <= row.len(), by the loop bound below
+                unsafe {
+                    _mm256_cvtepu8_epi16(_mm_loadu_si128($row.as_ptr().add(c) as *const __m128i))
                 }
-            }
-            c0 += 16;
+            }};
         }
-        // the last columns one at a time
-        for c in c0..w - 1 {
+        // (gx, gy, compare mask as 16-bit lanes) of columns c..c+16
+        macro_rules! sobel16 {
+            ($c:expr) => {{
+                let c: usize = $c;
+                let (u0, u1, u2) = (ld!(up, c - 1), ld!(up, c), ld!(up, c + 1));
+                let (m0, m2) = (ld!(mid, c - 1), ld!(mid, c + 1));
+                let (d0, d1, d2) = (ld!(dn, c - 1), ld!(dn, c), ld!(dn, c + 1));
+                let right = _mm256_add_epi16(_mm256_add_epi16(u2, d2), _mm256_add_epi16(m2, m2));
+                let left = _mm256_add_epi16(_mm256_add_epi16(u0, d0), _mm256_add_epi16(m0, m0));
+                let gx = _mm256_sub_epi16(right, left);
+                let down = _mm256_add_epi16(_mm256_add_epi16(d0, d2), _mm256_add_epi16(d1, d1));
+                let upper = _mm256_add_epi16(_mm256_add_epi16(u0, u2), _mm256_add_epi16(u1, u1));
+                let gy = _mm256_sub_epi16(down, upper);
+                let lo = _mm256_unpacklo_epi16(gx, gy);
+                let hi = _mm256_unpackhi_epi16(gx, gy);
+                let clo = _mm256_cmpgt_epi32(_mm256_madd_epi16(lo, lo), tv);
+                let chi = _mm256_cmpgt_epi32(_mm256_madd_epi16(hi, hi), tv);
+                // unpack and pack both work within 128-bit halves: pixel order again
+                (gx, gy, _mm256_packs_epi32(clo, chi))
+            }};
+        }
+        // interior columns k+1..k+33 as 32 mask bits from bit k (k + 34 <= w:
+        // the loads reach column k + 33), their components stored
+        macro_rules! block32 {
+            ($k:expr) => {{
+                let k: usize = $k;
+                let (gxa, gya, ma) = sobel16!(k + 1);
+                let (gxb, gyb, mb) = sobel16!(k + 17);
+                // SAFETY: k + 32 <= n <= the buffers' length
+                unsafe {
+                    let (x, y) = (gxr.as_mut_ptr().add(k), gyr.as_mut_ptr().add(k));
+                    _mm256_storeu_si256(x as *mut __m256i, gxa);
+                    _mm256_storeu_si256(x.add(16) as *mut __m256i, gxb);
+                    _mm256_storeu_si256(y as *mut __m256i, gya);
+                    _mm256_storeu_si256(y.add(16) as *mut __m256i, gyb);
+                }
+                // bytes [a0-7 b0-7 | a8-15 b8-15], reordered to a0-15 b0-15
+                let m8 = _mm256_permute4x64_epi64(_mm256_packs_epi16(ma, mb), 0xD8);
+                _mm256_movemask_epi8(m8) as u32
+            }};
+        }
+        bits.iter_mut().for_each(|b| *b = 0);
+        let mut k0 = 0usize;
+        while k0 + 34 <= w {
+            bits[k0 / 64] |= (block32!(k0) as u64) << (k0 % 64);
+            k0 += 32;
+        }
+        if k0 < n && n >= 32 {
+            // the last columns in a block that overlaps the one before (the
+            // same components again), keeping the bits of the new columns
+            let k = n - 32;
+            let m = (block32!(k) as u64) >> (k0 - k) << (k0 - k);
+            let (j, s) = (k / 64, k % 64);
+            bits[j] |= m << s;
+            if s > 32 {
+                bits[j + 1] |= m >> (64 - s);
+            }
+            k0 = n;
+        }
+        // the last columns of a narrow frame one at a time
+        for k in k0..n {
+            let c = k + 1;
             let i = |v: u8| v as i32;
             let x = (i(up[c + 1]) + 2 * i(mid[c + 1]) + i(dn[c + 1]))
                 - (i(up[c - 1]) + 2 * i(mid[c - 1]) + i(dn[c - 1]));
             let y = (i(dn[c - 1]) + 2 * i(dn[c]) + i(dn[c + 1]))
                 - (i(up[c - 1]) + 2 * i(up[c]) + i(up[c + 1]));
-            if x * x + y * y > thr2 {
-                edges.push(Edge {
-                    x: c as u32,
-                    y: r as u32,
-                    gx: x,
-                    gy: y,
-                });
+            gxr[k] = x as i16;
+            gyr[k] = y as i16;
+            bits[k / 64] |= ((x * x + y * y > thr2) as u64) << (k % 64);
+        }
+        // the row's edges, at most n of them
+        edges.reserve(n);
+        let mut len = edges.len();
+        let out = edges.as_mut_ptr();
+        for (j, &word) in bits.iter().enumerate() {
+            let mut m = word;
+            while m != 0 {
+                let k = j * 64 + m.trailing_zeros() as usize;
+                m &= m - 1;
+                // SAFETY: k < n (bits past n are 0) and at most n edges are
+                // written past the reserved length
+                unsafe {
+                    out.add(len).write(Edge {
+                        x: (k + 1) as u32,
+                        y: r as u32,
+                        gx: *gxr.get_unchecked(k) as i32,
+                        gy: *gyr.get_unchecked(k) as i32,
+                    });
+                }
+                len += 1;
             }
         }
+        // SAFETY: the edges up to len are written
+        unsafe { edges.set_len(len) };
     }
+    row_start[h - 1] = edges.len();
     row_start[h] = edges.len();
     EdgeMap { edges, row_start }
 }
@@ -579,7 +653,9 @@ fn vote_radii(opts: &HoughOptions) -> Vec<f32> {
 
 /// Accumulates the votes of `edges` for one polarity (sign -1: dark discs,
 /// step against the gradient), and lists in `seeds` every cell whose count
-/// reaches `cell_min` (each once: the count passes that value once).
+/// reaches `cell_min` (each once: the count passes that value once), and in
+/// `voted` every cell whose count goes from 0 to 1 (so that the caller can
+/// reset the map's cells with votes, and only them).
 #[allow(clippy::too_many_arguments)]
 fn vote(
     edges: &[Edge],
@@ -590,13 +666,14 @@ fn vote(
     acc: &mut [u16],
     cell_min: u16,
     seeds: &mut Vec<u32>,
+    voted: &mut Vec<u32>,
 ) {
     #[cfg(target_arch = "x86_64")]
     if has_avx2() {
         // SAFETY: the CPU has AVX2
-        return unsafe { vote_avx2(edges, w, h, radii, sign, acc, cell_min, seeds) };
+        return unsafe { vote_avx2(edges, w, h, radii, sign, acc, cell_min, seeds, voted) };
     }
-    vote_body(edges, w, h, radii, sign, acc, cell_min, seeds)
+    vote_body(edges, w, h, radii, sign, acc, cell_min, seeds, voted)
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -611,8 +688,9 @@ unsafe fn vote_avx2(
     acc: &mut [u16],
     cell_min: u16,
     seeds: &mut Vec<u32>,
+    voted: &mut Vec<u32>,
 ) {
-    vote_body(edges, w, h, radii, sign, acc, cell_min, seeds)
+    vote_body(edges, w, h, radii, sign, acc, cell_min, seeds, voted)
 }
 
 /// [`vote`], compiled with and without AVX2 (the same arithmetic).
@@ -627,55 +705,115 @@ fn vote_body(
     acc: &mut [u16],
     cell_min: u16,
     seeds: &mut Vec<u32>,
+    voted: &mut Vec<u32>,
 ) {
-    // a chunk of edges at a time: their unit normals and then, per radius,
-    // their cells (loops without stores to the map, which vectorise), then
-    // the counts. The same f32 arithmetic as one edge at a time, and the
-    // counts and seeds do not depend on the order of the votes
-    const CH: usize = 64;
-    let (wf, hf) = (w as f32, h as f32);
-    let (mut px, mut py) = ([0.0f32; CH], [0.0f32; CH]);
-    let (mut nx, mut ny) = ([0.0f32; CH], [0.0f32; CH]);
-    let mut cell = [0u32; CH];
-    const OUT: u32 = u32::MAX;
-    for chunk in edges.chunks(CH) {
-        let n = chunk.len();
-        for (k, e) in chunk.iter().enumerate() {
-            let (gx, gy) = (e.gx as f32, e.gy as f32);
-            let inv = 1.0 / (gx * gx + gy * gy).sqrt();
-            nx[k] = sign * gx * inv;
-            ny[k] = sign * gy * inv;
-            // through i32 (columns and rows fit it): u32 -> f32 does not vectorise
-            px[k] = e.x as i32 as f32;
-            py[k] = e.y as i32 as f32;
+    // a chunk of edges at a time: their cells at every radius (loops without
+    // stores to the map, which vectorise), whose map cells are prefetched
+    // while the counts of the chunk before are added. The same f32
+    // arithmetic as one edge at a time, and the counts are added in the
+    // same order (chunk by chunk, radius by radius)
+    if edges.is_empty() {
+        return;
+    }
+    let nr = radii.len();
+    let (mut cur, mut next) = (vec![VOTE_OUT; nr * VOTE_CH], vec![VOTE_OUT; nr * VOTE_CH]);
+    let mut chunks = edges.chunks(VOTE_CH);
+    let mut this = chunks.next().unwrap_or(&[]);
+    vote_cells(this, w, h, radii, sign, acc, &mut cur);
+    loop {
+        let following = chunks.next();
+        if let Some(c) = following {
+            vote_cells(c, w, h, radii, sign, acc, &mut next);
         }
-        for &r in radii {
-            for k in 0..n {
-                // floor(v) >= 0 iff v >= 0, floor(v) < w iff v < w (w whole), and
-                // for v >= 0 truncation is floor: the cell of the reference's
-                // floor() without a libm call
-                let vx = px[k] + r * nx[k] + 0.5;
-                let vy = py[k] + r * ny[k] + 0.5;
-                let inside = vx >= 0.0 && vy >= 0.0 && vx < wf && vy < hf;
-                // clamped into the frame (which changes only cells outside
-                // it, dropped below) and so in i32 range
-                let (cx, cy) = (vx.max(0.0).min(wf - 1.0), vy.max(0.0).min(hf - 1.0));
-                // SAFETY: 0 <= cx < w and 0 <= cy < h, which fit i32 (w * h
-                // fits u32, as the seeds' cell numbers assume)
-                let (ix, iy) =
-                    unsafe { (cx.to_int_unchecked::<i32>(), cy.to_int_unchecked::<i32>()) };
-                let i = iy as u32 * w as u32 + ix as u32;
-                cell[k] = if inside { i } else { OUT };
-            }
-            for &i in &cell[..n] {
-                if i != OUT {
+        let n = this.len();
+        for ri in 0..nr {
+            // the first votes' cells listed without a branch: each is
+            // written, and kept by advancing the length
+            voted.reserve(n);
+            let (vp, mut nv) = (voted.as_mut_ptr(), voted.len());
+            for &i in &cur[ri * VOTE_CH..ri * VOTE_CH + n] {
+                if i != VOTE_OUT {
                     let i = i as usize;
                     let v = acc[i].saturating_add(1);
                     acc[i] = v;
                     if v == cell_min {
                         seeds.push(i as u32);
                     }
+                    // SAFETY: nv < the length before this loop + n <= capacity
+                    unsafe { vp.add(nv).write(i as u32) };
+                    nv += (v == 1) as usize;
                 }
+            }
+            // SAFETY: the cells up to nv are written
+            unsafe { voted.set_len(nv) };
+        }
+        match following {
+            Some(c) => {
+                this = c;
+                std::mem::swap(&mut cur, &mut next);
+            }
+            None => break,
+        }
+    }
+}
+
+/// Edges voted on in one chunk by [`vote_body`].
+const VOTE_CH: usize = 64;
+/// A vote outside the map.
+const VOTE_OUT: u32 = u32::MAX;
+
+/// The cells voted for by the edges of `chunk` (at most [`VOTE_CH`]) at each
+/// radius, in `cells[radius index * VOTE_CH + edge index]` ([`VOTE_OUT`]:
+/// outside the map), and a prefetch of each map cell.
+#[inline(always)]
+fn vote_cells(
+    chunk: &[Edge],
+    w: usize,
+    h: usize,
+    radii: &[f32],
+    sign: f32,
+    acc: &[u16],
+    cells: &mut [u32],
+) {
+    let (wf, hf) = (w as f32, h as f32);
+    let (mut px, mut py) = ([0.0f32; VOTE_CH], [0.0f32; VOTE_CH]);
+    let (mut nx, mut ny) = ([0.0f32; VOTE_CH], [0.0f32; VOTE_CH]);
+    let n = chunk.len().min(VOTE_CH);
+    for (k, e) in chunk.iter().take(n).enumerate() {
+        let (gx, gy) = (e.gx as f32, e.gy as f32);
+        let inv = 1.0 / (gx * gx + gy * gy).sqrt();
+        nx[k] = sign * gx * inv;
+        ny[k] = sign * gy * inv;
+        // through i32 (columns and rows fit it): u32 -> f32 does not vectorise
+        px[k] = e.x as i32 as f32;
+        py[k] = e.y as i32 as f32;
+    }
+    for (ri, &r) in radii.iter().enumerate() {
+        let cell = &mut cells[ri * VOTE_CH..ri * VOTE_CH + n];
+        for k in 0..n {
+            // floor(v) >= 0 iff v >= 0, floor(v) < w iff v < w (w whole), and
+            // for v >= 0 truncation is floor: the cell of the reference's
+            // floor() without a libm call
+            let vx = px[k] + r * nx[k] + 0.5;
+            let vy = py[k] + r * ny[k] + 0.5;
+            let inside = vx >= 0.0 && vy >= 0.0 && vx < wf && vy < hf;
+            // clamped into the frame (which changes only cells outside
+            // it, dropped below) and so in i32 range
+            let (cx, cy) = (vx.max(0.0).min(wf - 1.0), vy.max(0.0).min(hf - 1.0));
+            // SAFETY: 0 <= cx < w and 0 <= cy < h, which fit i32 (w * h
+            // fits u32, as the seeds' cell numbers assume)
+            let (ix, iy) = unsafe { (cx.to_int_unchecked::<i32>(), cy.to_int_unchecked::<i32>()) };
+            let i = iy as u32 * w as u32 + ix as u32;
+            cell[k] = if inside { i } else { VOTE_OUT };
+        }
+        #[cfg(target_arch = "x86_64")]
+        for &i in cell.iter() {
+            if i != VOTE_OUT {
+                // SAFETY: a prefetch of a cell inside the map (a hint only)
+                unsafe {
+                    use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+                    _mm_prefetch(acc.as_ptr().add(i as usize) as *const i8, _MM_HINT_T0)
+                };
             }
         }
     }
@@ -707,44 +845,99 @@ fn seed_votes(min_votes: u32) -> u16 {
     min_votes.div_ceil(9).clamp(1, u16::MAX as u32) as u16
 }
 
+/// [`sum3`] with the interior cells' nine loads unrolled and unchecked.
+#[inline(always)]
+fn sum3_fast(acc: &[u16], w: usize, h: usize, c: usize, r: usize) -> u32 {
+    if r >= 1 && r + 1 < h && c >= 1 && c + 1 < w {
+        assert!(acc.len() >= w * h);
+        let i = r * w + c;
+        // SAFETY: the nine cells around an interior (c, r) lie in the w x h map
+        unsafe {
+            let a = |k: usize| *acc.get_unchecked(k) as u32;
+            (a(i - w - 1) + a(i - w) + a(i - w + 1))
+                + (a(i - 1) + a(i) + a(i + 1))
+                + (a(i + w - 1) + a(i + w) + a(i + w + 1))
+        }
+    } else {
+        sum3(acc, w, h, c, r)
+    }
+}
+
 /// Candidates (cells whose 3x3 sum reaches `min_votes`), strongest first,
 /// thinned by non-maximum suppression. `seeds` lists the cells holding at
-/// least [`seed_votes`] (any order): only their neighbourhoods can hold a
-/// candidate, so only they are visited (exact, and cheap because votes are
-/// concentrated). `seen` is a caller's map of `w * h` falses, left all false.
+/// least [`seed_votes`] (any order; sorted here): only their neighbourhoods
+/// can hold a candidate, so only they are visited (exact, and cheap because
+/// votes are concentrated). The seeds are taken in raster order, and the
+/// cells of each row around the seeds of that row and the two next to it
+/// are marked in a bit set of the row's columns, so that each cell is summed
+/// once (no frame-sized map of cells seen).
 #[allow(clippy::too_many_arguments)]
 fn find_peaks_seeded(
     acc: &[u16],
     w: usize,
     h: usize,
-    seeds: &[u32],
+    seeds: &mut [u32],
     min_votes: u32,
     min_dist: f64,
     polarity: Polarity,
-    seen: &mut [bool],
 ) -> Vec<Peak> {
-    let mut touched: Vec<usize> = Vec::new();
     // (u32::MAX - sum) << 32 | index: ascending order is strongest first,
     // ties by raster index, and u64 keys sort faster than pairs
     let mut cands: Vec<u64> = Vec::new();
-    for &i in seeds {
-        let (r, c) = (i as usize / w, i as usize % w);
-        for rr in r.saturating_sub(1)..=(r + 1).min(h - 1) {
-            for cc in c.saturating_sub(1)..=(c + 1).min(w - 1) {
-                let i = rr * w + cc;
-                if !seen[i] {
-                    seen[i] = true;
-                    touched.push(i);
-                    let s = sum3(acc, w, h, cc, rr);
+    seeds.sort_unstable();
+    // the seeds' columns, and their rows: (row, first, end) in `seeds`
+    // (cell numbers fit u32, and a 32-bit division is the faster)
+    let w32 = w as u32;
+    let mut col: Vec<u32> = Vec::with_capacity(seeds.len());
+    let mut groups: Vec<(usize, usize, usize)> = Vec::new();
+    for (a, &i) in seeds.iter().enumerate() {
+        let r = i / w32;
+        col.push(i - r * w32);
+        match groups.last_mut() {
+            Some(g) if g.0 == r as usize => g.2 = a + 1,
+            _ => groups.push((r as usize, a, a + 1)),
+        }
+    }
+    let mut cols = vec![0u64; w.div_ceil(64)];
+    // first group whose row can reach the current row, first row not done
+    let (mut g0, mut next_row) = (0usize, 0usize);
+    for gi in 0..groups.len() {
+        let r = groups[gi].0;
+        for rr in r.saturating_sub(1).max(next_row)..=(r + 1).min(h - 1) {
+            while groups[g0].0 + 1 < rr {
+                g0 += 1;
+            }
+            let (mut lo, mut hi) = (usize::MAX, 0);
+            let mut g = g0;
+            while g < groups.len() && groups[g].0 <= rr + 1 {
+                for &c in &col[groups[g].1..groups[g].2] {
+                    let c = c as usize;
+                    let (c0, c1) = (c.saturating_sub(1), (c + 1).min(w - 1));
+                    // the 1 to 3 bits of columns c0..=c1 at once
+                    let m = (1u64 << (c1 - c0 + 1)) - 1;
+                    let (j, s) = (c0 / 64, c0 % 64);
+                    cols[j] |= m << s;
+                    if s + (c1 - c0 + 1) > 64 {
+                        cols[j + 1] |= m >> (64 - s);
+                    }
+                    lo = lo.min(j);
+                    hi = hi.max(c1 / 64);
+                }
+                g += 1;
+            }
+            for (j, word) in cols.iter_mut().enumerate().take(hi + 1).skip(lo) {
+                let mut m = std::mem::take(word);
+                while m != 0 {
+                    let cc = j * 64 + m.trailing_zeros() as usize;
+                    m &= m - 1;
+                    let s = sum3_fast(acc, w, h, cc, rr);
                     if s >= min_votes {
-                        cands.push(((u32::MAX - s) as u64) << 32 | i as u64);
+                        cands.push(((u32::MAX - s) as u64) << 32 | (rr * w + cc) as u64);
                     }
                 }
             }
+            next_row = rr + 1;
         }
-    }
-    for i in touched {
-        seen[i] = false;
     }
     // strongest first; ties by raster index so the order is deterministic
     // (and independent of the order of the seeds)
@@ -763,7 +956,7 @@ fn find_peaks_seeded(
 /// same order, so the result is the same.
 fn nms(cands: Vec<(u32, usize)>, w: usize, min_dist: f64, polarity: Polarity) -> Vec<Peak> {
     let cell = min_dist.max(1.0);
-    let rows = cands.iter().map(|c| c.1 / w.max(1)).max().unwrap_or(0) + 1;
+    let rows = cands.iter().map(|c| c.1).max().unwrap_or(0) / w.max(1) + 1;
     // cells, with a border of one all round so the 3x3 look-up needs no checks
     let gw = (w as f64 / cell) as usize + 3;
     let gh = (rows as f64 / cell) as usize + 3;
@@ -779,8 +972,14 @@ fn nms(cands: Vec<(u32, usize)>, w: usize, min_dist: f64, polarity: Polarity) ->
         let (x, y) = ((i % w) as f64, (i / w) as f64);
         let (gx, gy) = ((x / cell) as usize + 1, (y / cell) as usize + 1);
         let mut free = true;
-        'outer: for by in gy - 1..=gy + 1 {
-            for bx in gx - 1..=gx + 1 {
+        // the candidate's own cell first, where a stronger neighbour most
+        // often is (the order of the tests does not change the outcome)
+        'outer: for (bx, by) in std::iter::once((gx, gy)).chain(
+            (gy - 1..=gy + 1)
+                .flat_map(|by| (gx - 1..=gx + 1).map(move |bx| (bx, by)))
+                .filter(|&b| b != (gx, gy)),
+        ) {
+            {
                 let mut k = head[by * gw + bx];
                 while k != NONE {
                     let p = &out[k as usize];
@@ -998,6 +1197,14 @@ pub fn detect_stage_times(
     Ok(clock.stages)
 }
 
+/// Resets the cells of `acc` listed in `voted` to 0 and empties the list.
+fn clear_voted(acc: &mut [u16], voted: &mut Vec<u32>) {
+    for &i in voted.iter() {
+        acc[i as usize] = 0;
+    }
+    voted.clear();
+}
+
 fn coarse_circles_timed(
     frame: &GrayFrame,
     opts: &HoughOptions,
@@ -1023,32 +1230,35 @@ fn coarse_circles_timed(
     let cell_min = seed_votes(min_votes);
     let mut seeds: Vec<u32> = Vec::new();
     let mut out = Vec::new();
-    // the vote map and the peak finder's `seen` map are reused across the
-    // frames a thread measures (allocating them afresh costs page faults)
+    // the vote map and the list of its cells that hold votes are reused
+    // across the frames a thread measures (allocating them afresh costs page
+    // faults). The map is stored all zero: the cells that got votes are reset
+    // after use, a few 10^4 of 10^6 (clearing the whole map cost more)
     thread_local! {
-        static MAPS: std::cell::RefCell<(Vec<u16>, Vec<bool>)> = const {
+        static MAPS: std::cell::RefCell<(Vec<u16>, Vec<u32>)> = const {
             std::cell::RefCell::new((Vec::new(), Vec::new()))
         };
     }
     let mut maps = MAPS.with(|m| m.take());
-    let (acc, seen) = (&mut maps.0, &mut maps.1);
-    acc.clear();
-    acc.resize(w * h, 0);
-    if seen.len() != w * h {
-        seen.clear();
-        seen.resize(w * h, false);
+    let (acc, voted) = (&mut maps.0, &mut maps.1);
+    if acc.len() != w * h {
+        acc.clear();
+        acc.resize(w * h, 0);
     }
+    debug_assert!(acc.iter().all(|&v| v == 0));
     clock.mark("clear maps");
     for (k, &pol) in polarities.iter().enumerate() {
         if k > 0 {
-            acc.iter_mut().for_each(|v| *v = 0);
+            clear_voted(acc, voted);
             clock.mark("clear maps");
         }
         let sign = if pol == Polarity::Dark { -1.0 } else { 1.0 };
         seeds.clear();
-        vote(&em.edges, w, h, &radii, sign, acc, cell_min, &mut seeds);
+        vote(
+            &em.edges, w, h, &radii, sign, acc, cell_min, &mut seeds, voted,
+        );
         clock.mark("vote");
-        let peaks = find_peaks_seeded(acc, w, h, &seeds, min_votes, min_dist, pol, seen);
+        let peaks = find_peaks_seeded(acc, w, h, &mut seeds, min_votes, min_dist, pol);
         clock.mark("peaks");
         for p in peaks {
             let (cx, cy) = vote_centroid(acc, w, h, &p, (0.35 * rmin).max(2.0));
@@ -1067,6 +1277,8 @@ fn coarse_circles_timed(
         }
     }
     clock.mark("centroid+radius");
+    clear_voted(&mut maps.0, &mut maps.1);
+    clock.mark("clear maps");
     MAPS.with(|m| m.replace(maps));
     if polarities.len() == 2 {
         out = drop_opposite_overlaps(out);
@@ -1558,7 +1770,7 @@ pub fn fast_accumulator(
     let min_votes = (opts.min_votes_fraction * 2.0 * std::f64::consts::PI * opts.radius_min_px)
         .ceil()
         .max(3.0) as u32;
-    let mut seeds = Vec::new();
+    let (mut seeds, mut voted) = (Vec::new(), Vec::new());
     let radii = vote_radii(opts);
     vote(
         &em.edges,
@@ -1569,10 +1781,10 @@ pub fn fast_accumulator(
         &mut acc,
         seed_votes(min_votes),
         &mut seeds,
+        &mut voted,
     );
     let md = opts.min_distance_px.unwrap_or(0.75 * opts.radius_min_px);
-    let mut seen = vec![false; w * h];
-    let peaks = find_peaks_seeded(&acc, w, h, &seeds, min_votes, md, polarity, &mut seen)
+    let peaks = find_peaks_seeded(&acc, w, h, &mut seeds, min_votes, md, polarity)
         .into_iter()
         .map(|p| (p.x, p.y, p.votes))
         .collect();
@@ -1597,6 +1809,16 @@ mod tests {
             (65, 7),
             (130, 33),
             (257, 20),
+            // the AVX2 path's 32-column blocks: exact, one short, an
+            // overlapping last block at each bit offset of its word
+            (33, 5),
+            (34, 5),
+            (35, 4),
+            (40, 4),
+            (66, 4),
+            (97, 4),
+            (130, 4),
+            (1024, 3),
         ] {
             let px: Vec<u8> = (0..w * h).map(|_| rng.random_range(0..=255u8)).collect();
             for thr in [0.0, 40.0, 300.0, 1500.0] {
@@ -1608,6 +1830,124 @@ mod tests {
                 assert_eq!(a.row_start, c.row_start, "{w}x{h} thr {thr}");
                 assert!(thr > 100.0 || w < 5 || !c.edges.is_empty());
             }
+        }
+    }
+
+    /// Every cell's 3x3 sum, the candidates reaching `min_votes`, strongest
+    /// first, then the same suppression: the obviously right peaks.
+    fn brute_force_peaks(acc: &[u16], w: usize, h: usize, min_votes: u32, md: f64) -> Vec<Peak> {
+        let mut cands = Vec::new();
+        for r in 0..h {
+            for c in 0..w {
+                let s = sum3(acc, w, h, c, r);
+                if s >= min_votes {
+                    cands.push((s, r * w + c));
+                }
+            }
+        }
+        cands.sort_by(|a, b| b.0.cmp(&a.0).then(a.1.cmp(&b.1)));
+        nms_hashed(cands, w, md, Polarity::Dark)
+    }
+
+    /// The seeded peak finder (seeds sorted into rows, a bit set of columns
+    /// per row) finds exactly the peaks of a 3x3 sum at every cell, on random
+    /// maps with clustered votes, in any order of the seeds, at the borders
+    /// too.
+    #[test]
+    fn seeded_peaks_equal_brute_force() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        for (w, h) in [
+            (1usize, 1usize),
+            (3, 2),
+            (64, 64),
+            (65, 40),
+            (130, 70),
+            (200, 129),
+        ] {
+            for trial in 0..6 {
+                let mut acc = vec![0u16; w * h];
+                // clusters of votes (some on the border), and scattered ones
+                for _ in 0..rng.random_range(0..12) {
+                    let (cx, cy) = (rng.random_range(0..w), rng.random_range(0..h));
+                    for _ in 0..rng.random_range(5..200) {
+                        let x = (cx + rng.random_range(0..5)).saturating_sub(2).min(w - 1);
+                        let y = (cy + rng.random_range(0..5)).saturating_sub(2).min(h - 1);
+                        acc[y * w + x] += 1;
+                    }
+                }
+                for _ in 0..w * h / 4 {
+                    acc[rng.random_range(0..w * h)] += 1;
+                }
+                let min_votes = [3u32, 10, 29, 60][trial % 4];
+                let md = [1.0, 4.0, 11.25][trial % 3];
+                let cell_min = seed_votes(min_votes);
+                let mut seeds: Vec<u32> = (0..w * h)
+                    .filter(|&i| acc[i] >= cell_min)
+                    .map(|i| i as u32)
+                    .collect();
+                // any order
+                for k in (1..seeds.len()).rev() {
+                    seeds.swap(k, rng.random_range(0..=k));
+                }
+                let fast = find_peaks_seeded(&acc, w, h, &mut seeds, min_votes, md, Polarity::Dark);
+                let slow = brute_force_peaks(&acc, w, h, min_votes, md);
+                assert_eq!(fast, slow, "{w}x{h} trial {trial}");
+            }
+        }
+    }
+
+    /// Voting, then resetting only the cells listed as voted, leaves the map
+    /// all zero, and the votes equal one edge at a time.
+    #[test]
+    fn voted_cells_reset_the_map() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(12);
+        let (w, h) = (90usize, 70usize);
+        let edges: Vec<Edge> = (0..500)
+            .map(|_| Edge {
+                x: rng.random_range(1..w as u32 - 1),
+                y: rng.random_range(1..h as u32 - 1),
+                gx: rng.random_range(-1020..=1020),
+                gy: rng.random_range(-1020..=1020),
+            })
+            .filter(|e| e.gx != 0 || e.gy != 0)
+            .collect();
+        for radii in [vec![5.0f32], vec![4.0, 5.0, 6.0, 7.0]] {
+            let mut acc = vec![0u16; w * h];
+            let (mut seeds, mut voted) = (Vec::new(), Vec::new());
+            vote(
+                &edges, w, h, &radii, -1.0, &mut acc, 2, &mut seeds, &mut voted,
+            );
+            // one edge at a time, the same f32 arithmetic as the reference
+            let mut one = vec![0u16; w * h];
+            for e in &edges {
+                let (gx, gy) = (e.gx as f32, e.gy as f32);
+                let inv = 1.0 / (gx * gx + gy * gy).sqrt();
+                for &r in &radii {
+                    let vx = e.x as f32 + -r * gx * inv;
+                    let vy = e.y as f32 + -r * gy * inv;
+                    let (ix, iy) = ((vx + 0.5).floor(), (vy + 0.5).floor());
+                    if ix >= 0.0 && iy >= 0.0 && (ix as usize) < w && (iy as usize) < h {
+                        one[iy as usize * w + ix as usize] += 1;
+                    }
+                }
+            }
+            assert_eq!(acc, one);
+            let mut listed = voted.clone();
+            listed.sort_unstable();
+            let nonzero: Vec<u32> = (0..w * h)
+                .filter(|&i| acc[i] > 0)
+                .map(|i| i as u32)
+                .collect();
+            assert_eq!(listed, nonzero, "each cell with votes listed once");
+            let mut s2 = seeds.clone();
+            s2.sort_unstable();
+            let want: Vec<u32> = (0..w * h)
+                .filter(|&i| acc[i] >= 2)
+                .map(|i| i as u32)
+                .collect();
+            assert_eq!(s2, want);
+            clear_voted(&mut acc, &mut voted);
+            assert!(acc.iter().all(|&v| v == 0) && voted.is_empty());
         }
     }
 }
