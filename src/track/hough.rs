@@ -266,6 +266,7 @@ fn sobel_row<T: Level>(up: &[T], mid: &[T], dn: &[T], gx: &mut [i32], gy: &mut [
 /// Noise standard deviation of one raw Sobel component, from the median
 /// absolute horizontal gradient over every 16th row (the value of rank n/2
 /// of the n values, found by counting: they are small integers).
+#[inline(always)]
 fn sobel_noise<T: Level>(px: &[T], w: usize, h: usize) -> f64 {
     if w < 3 || h < 3 {
         return 0.0;
@@ -285,6 +286,19 @@ fn sobel_noise<T: Level>(px: &[T], w: usize, h: usize) -> f64 {
             &px[r * w..(r + 1) * w],
             &px[(r + 1) * w..(r + 2) * w],
         );
+        // the next sampled rows are read from memory while this one is
+        // counted (a frame is often not in the cache)
+        #[cfg(target_arch = "x86_64")]
+        if r + 17 < h {
+            let next = &px[(r + 15) * w..(r + 18) * w];
+            for k in (0..next.len()).step_by(64 / std::mem::size_of::<T>()) {
+                // SAFETY: a prefetch of an element of the frame (a hint only)
+                unsafe {
+                    use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+                    _mm_prefetch(next.as_ptr().add(k) as *const i8, _MM_HINT_T0)
+                };
+            }
+        }
         if T::NARROW {
             // |gx| of the row in a loop that vectorises, then counted
             row_abs.clear();
@@ -615,6 +629,21 @@ fn edge_map_u8(px: &[u8], w: usize, h: usize, thr_raw: f64) -> EdgeMap {
     edge_map_u8_body(px, w, h, thr_raw)
 }
 
+/// [`sobel_noise`] of an 8-bit frame, compiled with AVX2 where the CPU has it
+/// (the row's |gx| loop in 16 lanes; the same integers, so the same value).
+fn sobel_noise_u8(px: &[u8], w: usize, h: usize) -> f64 {
+    #[cfg(target_arch = "x86_64")]
+    if has_avx2() {
+        #[target_feature(enable = "avx2")]
+        unsafe fn avx2(px: &[u8], w: usize, h: usize) -> f64 {
+            sobel_noise(px, w, h)
+        }
+        // SAFETY: the CPU has AVX2
+        return unsafe { avx2(px, w, h) };
+    }
+    sobel_noise(px, w, h)
+}
+
 /// The edge threshold actually used, in raw Sobel units (8x grey levels per px).
 fn raw_threshold(frame: &GrayFrame, opts: &HoughOptions) -> f64 {
     let (w, h) = (frame.width, frame.height);
@@ -622,7 +651,7 @@ fn raw_threshold(frame: &GrayFrame, opts: &HoughOptions) -> f64 {
         return 8.0 * t;
     }
     let sigma = match &frame.pixels {
-        Pixels::U8(p) => sobel_noise(p, w, h),
+        Pixels::U8(p) => sobel_noise_u8(p, w, h),
         Pixels::U16(p) => sobel_noise(p, w, h),
     };
     // Floor: 2 grey levels per px on the 8-bit scale, so a noiseless frame
@@ -758,7 +787,7 @@ fn vote_body(
 }
 
 /// Edges voted on in one chunk by [`vote_body`].
-const VOTE_CH: usize = 64;
+const VOTE_CH: usize = 128;
 /// A vote outside the map.
 const VOTE_OUT: u32 = u32::MAX;
 
@@ -865,39 +894,47 @@ fn sum3_fast(acc: &[u16], w: usize, h: usize, c: usize, r: usize) -> u32 {
 
 /// Candidates (cells whose 3x3 sum reaches `min_votes`), strongest first,
 /// thinned by non-maximum suppression. `seeds` lists the cells holding at
-/// least [`seed_votes`] (any order; sorted here): only their neighbourhoods
-/// can hold a candidate, so only they are visited (exact, and cheap because
-/// votes are concentrated). The seeds are taken in raster order, and the
-/// cells of each row around the seeds of that row and the two next to it
-/// are marked in a bit set of the row's columns, so that each cell is summed
-/// once (no frame-sized map of cells seen).
+/// least [`seed_votes`] (any order): only their neighbourhoods can hold a
+/// candidate, so only they are visited (exact, and cheap because votes are
+/// concentrated). The seeds are bucketed by row, and the cells of each row
+/// around the seeds of that row and the two next to it are marked in a bit
+/// set of the row's columns, so that each cell is summed once (no
+/// frame-sized map of cells seen) and the candidates come in raster order,
+/// which a counting sort by sum keeps for ties.
 #[allow(clippy::too_many_arguments)]
 fn find_peaks_seeded(
     acc: &[u16],
     w: usize,
     h: usize,
-    seeds: &mut [u32],
+    seeds: &[u32],
     min_votes: u32,
     min_dist: f64,
     polarity: Polarity,
 ) -> Vec<Peak> {
-    // (u32::MAX - sum) << 32 | index: ascending order is strongest first,
-    // ties by raster index, and u64 keys sort faster than pairs
-    let mut cands: Vec<u64> = Vec::new();
-    seeds.sort_unstable();
-    // the seeds' columns, and their rows: (row, first, end) in `seeds`
-    // (cell numbers fit u32, and a 32-bit division is the faster)
+    // (sum, index), found in raster order
+    let mut cands: Vec<(u32, usize)> = Vec::new();
+    // the seeds' columns bucketed by row (a counting sort; their order
+    // within a row does not matter), and the rows with seeds as (row, first,
+    // end) in `col` (cell numbers fit u32, and a 32-bit division is the faster)
     let w32 = w as u32;
-    let mut col: Vec<u32> = Vec::with_capacity(seeds.len());
-    let mut groups: Vec<(usize, usize, usize)> = Vec::new();
-    for (a, &i) in seeds.iter().enumerate() {
-        let r = i / w32;
-        col.push(i - r * w32);
-        match groups.last_mut() {
-            Some(g) if g.0 == r as usize => g.2 = a + 1,
-            _ => groups.push((r as usize, a, a + 1)),
-        }
+    let rows: Vec<u32> = seeds.iter().map(|&i| i / w32).collect();
+    let mut start = vec![0usize; h + 1];
+    for &r in &rows {
+        start[r as usize + 1] += 1;
     }
+    for r in 0..h {
+        start[r + 1] += start[r];
+    }
+    let mut fill = start.clone();
+    let mut col = vec![0u32; seeds.len()];
+    for (&i, &r) in seeds.iter().zip(&rows) {
+        col[fill[r as usize]] = i - r * w32;
+        fill[r as usize] += 1;
+    }
+    let groups: Vec<(usize, usize, usize)> = (0..h)
+        .filter(|&r| start[r + 1] > start[r])
+        .map(|r| (r, start[r], start[r + 1]))
+        .collect();
     let mut cols = vec![0u64; w.div_ceil(64)];
     // first group whose row can reach the current row, first row not done
     let (mut g0, mut next_row) = (0usize, 0usize);
@@ -932,7 +969,7 @@ fn find_peaks_seeded(
                     m &= m - 1;
                     let s = sum3_fast(acc, w, h, cc, rr);
                     if s >= min_votes {
-                        cands.push(((u32::MAX - s) as u64) << 32 | (rr * w + cc) as u64);
+                        cands.push((s, rr * w + cc));
                     }
                 }
             }
@@ -941,11 +978,30 @@ fn find_peaks_seeded(
     }
     // strongest first; ties by raster index so the order is deterministic
     // (and independent of the order of the seeds)
-    cands.sort_unstable();
-    let cands = cands
-        .into_iter()
-        .map(|k| (u32::MAX - (k >> 32) as u32, (k & 0xffff_ffff) as usize))
-        .collect();
+    debug_assert!(cands.windows(2).all(|p| p[0].1 < p[1].1));
+    let top = cands.iter().map(|c| c.0).max().unwrap_or(min_votes);
+    let span = (top - min_votes) as usize + 1;
+    let cands = if span <= 4 * cands.len() + 4096 {
+        // a counting sort by sum, strongest first, stable: raster order
+        // within a sum, as found
+        let mut at = vec![0usize; span + 1];
+        for c in &cands {
+            at[(top - c.0) as usize + 1] += 1;
+        }
+        for b in 0..span {
+            at[b + 1] += at[b];
+        }
+        let mut sorted = vec![(0u32, 0usize); cands.len()];
+        for &c in &cands {
+            let b = (top - c.0) as usize;
+            sorted[at[b]] = c;
+            at[b] += 1;
+        }
+        sorted
+    } else {
+        cands.sort_unstable_by_key(|c| (u32::MAX - c.0, c.1));
+        cands
+    };
     nms(cands, w, min_dist, polarity)
 }
 
@@ -964,13 +1020,18 @@ fn nms(cands: Vec<(u32, usize)>, w: usize, min_dist: f64, polarity: Polarity) ->
         return nms_hashed(cands, w, min_dist, polarity);
     }
     const NONE: u32 = u32::MAX;
+    // each column's and row's grid cell + 1 (the same division as per
+    // candidate, once per column and row)
+    let colcell: Vec<usize> = (0..w).map(|x| (x as f64 / cell) as usize + 1).collect();
+    let rowcell: Vec<usize> = (0..rows).map(|y| (y as f64 / cell) as usize + 1).collect();
     let mut head = vec![NONE; gw * gh];
     let mut next: Vec<u32> = Vec::new();
     let mut out: Vec<Peak> = Vec::new();
     let d2 = min_dist * min_dist;
     for (s, i) in cands {
-        let (x, y) = ((i % w) as f64, (i / w) as f64);
-        let (gx, gy) = ((x / cell) as usize + 1, (y / cell) as usize + 1);
+        let (ix, iy) = (i % w, i / w);
+        let (x, y) = (ix as f64, iy as f64);
+        let (gx, gy) = (colcell[ix], rowcell[iy]);
         let mut free = true;
         // the candidate's own cell first, where a stronger neighbour most
         // often is (the order of the tests does not change the outcome)
@@ -1049,6 +1110,44 @@ fn nms_hashed(cands: Vec<(u32, usize)>, w: usize, min_dist: f64, polarity: Polar
 fn vote_centroid(acc: &[u16], w: usize, h: usize, p: &Peak, rad: f64) -> (f64, f64) {
     let (c, r) = (p.x as i64, p.y as i64);
     let k = rad.ceil() as i64;
+    // The sums in integers while they stay below 2^53 (every count times a
+    // coordinate, over the whole square): the floating sums below are then
+    // exact integers too, the same numbers, so the same centre.
+    let cells = ((2 * k + 1) as f64).powi(2);
+    if cells * u16::MAX as f64 * w.max(h) as f64 <= 2f64.powi(52) {
+        let (mut sx, mut sy, mut s) = (0u64, 0u64, 0u64);
+        let r2 = rad * rad;
+        for rr in (r - k).max(0)..=(r + k).min(h as i64 - 1) {
+            let dy2 = (rr - r).pow(2);
+            // the cells of the row within rad: |dx| up to the last that passes
+            // the same test as the floating version (it only grows with |dx|)
+            if dy2 as f64 > r2 {
+                continue;
+            }
+            let mut dx = 0i64;
+            while dx < k && ((dy2 + (dx + 1).pow(2)) as f64) <= r2 {
+                dx += 1;
+            }
+            let (c0, c1) = (
+                (c - dx).max(0) as usize,
+                (c + dx).min(w as i64 - 1) as usize,
+            );
+            let row = &acc[rr as usize * w..rr as usize * w + w];
+            let (mut rs, mut rx) = (0u64, 0u64);
+            for (cc, &v) in row.iter().enumerate().take(c1 + 1).skip(c0) {
+                rs += v as u64;
+                rx += v as u64 * cc as u64;
+            }
+            sx += rx;
+            sy += rs * rr as u64;
+            s += rs;
+        }
+        return if s > 0 {
+            (sx as f64 / s as f64, sy as f64 / s as f64)
+        } else {
+            (p.x, p.y)
+        };
+    }
     let (mut sx, mut sy, mut s) = (0.0, 0.0, 0.0);
     for rr in (r - k).max(0)..=(r + k).min(h as i64 - 1) {
         for cc in (c - k).max(0)..=(c + k).min(w as i64 - 1) {
@@ -1258,7 +1357,7 @@ fn coarse_circles_timed(
             &em.edges, w, h, &radii, sign, acc, cell_min, &mut seeds, voted,
         );
         clock.mark("vote");
-        let peaks = find_peaks_seeded(acc, w, h, &mut seeds, min_votes, min_dist, pol);
+        let peaks = find_peaks_seeded(acc, w, h, &seeds, min_votes, min_dist, pol);
         clock.mark("peaks");
         for p in peaks {
             let (cx, cy) = vote_centroid(acc, w, h, &p, (0.35 * rmin).max(2.0));
@@ -1784,7 +1883,7 @@ pub fn fast_accumulator(
         &mut voted,
     );
     let md = opts.min_distance_px.unwrap_or(0.75 * opts.radius_min_px);
-    let peaks = find_peaks_seeded(&acc, w, h, &mut seeds, min_votes, md, polarity)
+    let peaks = find_peaks_seeded(&acc, w, h, &seeds, min_votes, md, polarity)
         .into_iter()
         .map(|p| (p.x, p.y, p.votes))
         .collect();
@@ -1878,6 +1977,10 @@ mod tests {
                 for _ in 0..w * h / 4 {
                     acc[rng.random_range(0..w * h)] += 1;
                 }
+                if trial % 2 == 1 {
+                    // sums too far apart for the counting sort: the fallback
+                    acc[rng.random_range(0..w * h)] = 60000;
+                }
                 let min_votes = [3u32, 10, 29, 60][trial % 4];
                 let md = [1.0, 4.0, 11.25][trial % 3];
                 let cell_min = seed_votes(min_votes);
@@ -1889,7 +1992,7 @@ mod tests {
                 for k in (1..seeds.len()).rev() {
                     seeds.swap(k, rng.random_range(0..=k));
                 }
-                let fast = find_peaks_seeded(&acc, w, h, &mut seeds, min_votes, md, Polarity::Dark);
+                let fast = find_peaks_seeded(&acc, w, h, &seeds, min_votes, md, Polarity::Dark);
                 let slow = brute_force_peaks(&acc, w, h, min_votes, md);
                 assert_eq!(fast, slow, "{w}x{h} trial {trial}");
             }
