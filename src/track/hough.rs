@@ -300,13 +300,18 @@ fn sobel_noise<T: Level>(px: &[T], w: usize, h: usize) -> f64 {
             }
         }
         if T::NARROW {
-            // |gx| of the row in a loop that vectorises, then counted
-            row_abs.clear();
-            row_abs.extend((1..w - 1).map(|c| {
-                let gx = (up[c + 1].i() + 2 * mid[c + 1].i() + dn[c + 1].i())
-                    - (up[c - 1].i() + 2 * mid[c - 1].i() + dn[c - 1].i());
-                gx.unsigned_abs() as u16
-            }));
+            // |gx| of the row in a loop that vectorises (inlined, so with
+            // the caller's AVX2), then counted
+            let n = w - 2;
+            row_abs.resize(n, 0);
+            let (u0, u2) = (&up[..n], &up[2..n + 2]);
+            let (m0, m2) = (&mid[..n], &mid[2..n + 2]);
+            let (d0, d2) = (&dn[..n], &dn[2..n + 2]);
+            for (k, o) in row_abs.iter_mut().enumerate() {
+                let gx = (u2[k].i() + 2 * m2[k].i() + d2[k].i())
+                    - (u0[k].i() + 2 * m0[k].i() + d0[k].i());
+                *o = gx.unsigned_abs() as u16;
+            }
             let (h0, rest) = hist4.split_at_mut(NB);
             let (h1, rest) = rest.split_at_mut(NB);
             let (h2, h3) = rest.split_at_mut(NB);
@@ -1148,6 +1153,14 @@ fn vote_centroid(acc: &[u16], w: usize, h: usize, p: &Peak, rad: f64) -> (f64, f
             (p.x, p.y)
         };
     }
+    vote_centroid_float(acc, w, h, p, rad)
+}
+
+/// [`vote_centroid`] in floating sums, cell by cell (for sums too large for
+/// the exact integer version, and as its reference).
+fn vote_centroid_float(acc: &[u16], w: usize, h: usize, p: &Peak, rad: f64) -> (f64, f64) {
+    let (c, r) = (p.x as i64, p.y as i64);
+    let k = rad.ceil() as i64;
     let (mut sx, mut sy, mut s) = (0.0, 0.0, 0.0);
     for rr in (r - k).max(0)..=(r + k).min(h as i64 - 1) {
         for cc in (c - k).max(0)..=(c + k).min(w as i64 - 1) {
@@ -1930,6 +1943,69 @@ mod tests {
                 assert!(thr > 100.0 || w < 5 || !c.edges.is_empty());
             }
         }
+    }
+
+    /// The noise estimate (AVX2 build, interleaved counting tables) is the
+    /// median |gx| over every 16th row found by sorting, divided by 0.6745.
+    #[test]
+    fn noise_estimate_equals_sorted_median() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(14);
+        for (w, h) in [(3usize, 3usize), (5, 20), (64, 40), (131, 70), (300, 33)] {
+            for spread in [0u8, 3, 40, 255] {
+                let px: Vec<u8> = (0..w * h)
+                    .map(|_| 100u8.saturating_add(rng.random_range(0..=spread)))
+                    .collect();
+                let mut vals = Vec::new();
+                let mut r = 1;
+                while r + 1 < h {
+                    for c in 1..w - 1 {
+                        let p = |cc: usize, rr: usize| px[rr * w + cc] as i32;
+                        let gx = (p(c + 1, r - 1) + 2 * p(c + 1, r) + p(c + 1, r + 1))
+                            - (p(c - 1, r - 1) + 2 * p(c - 1, r) + p(c - 1, r + 1));
+                        vals.push(gx.abs());
+                    }
+                    r += 16;
+                }
+                vals.sort_unstable();
+                let want = vals[vals.len() / 2] as f64 / 0.6745;
+                assert_eq!(sobel_noise_u8(&px, w, h), want, "{w}x{h} spread {spread}");
+                assert_eq!(sobel_noise(&px, w, h), want);
+            }
+        }
+    }
+
+    /// The vote centroid in integer sums equals the floating one bit for
+    /// bit, at the borders too and with radii that are and are not whole.
+    #[test]
+    fn integer_centroid_equals_float() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(13);
+        let (w, h) = (120usize, 90usize);
+        for trial in 0..200 {
+            let top = [3u16, 300, u16::MAX][trial % 3];
+            let acc: Vec<u16> = (0..w * h).map(|_| rng.random_range(0..=top)).collect();
+            let p = Peak {
+                x: rng.random_range(0..w) as f64,
+                y: rng.random_range(0..h) as f64,
+                votes: 0,
+                polarity: Polarity::Dark,
+            };
+            let rad = [2.0, 5.25, 7.0, 10.5, 0.35 * 17.0][trial % 5];
+            let a = vote_centroid(&acc, w, h, &p, rad);
+            let b = vote_centroid_float(&acc, w, h, &p, rad);
+            assert_eq!(
+                (a.0.to_bits(), a.1.to_bits()),
+                (b.0.to_bits(), b.1.to_bits())
+            );
+        }
+        // no votes: the peak itself
+        let acc = vec![0u16; w * h];
+        let p = Peak {
+            x: 3.0,
+            y: 4.0,
+            votes: 0,
+            polarity: Polarity::Dark,
+        };
+        assert_eq!(vote_centroid(&acc, w, h, &p, 4.0), (3.0, 4.0));
     }
 
     /// Every cell's 3x3 sum, the candidates reaching `min_votes`, strongest
