@@ -1038,14 +1038,8 @@ fn nms(cands: Vec<(u32, usize)>, w: usize, min_dist: f64, polarity: Polarity) ->
         let (x, y) = (ix as f64, iy as f64);
         let (gx, gy) = (colcell[ix], rowcell[iy]);
         let mut free = true;
-        // the candidate's own cell first, where a stronger neighbour most
-        // often is (the order of the tests does not change the outcome)
-        'outer: for (bx, by) in std::iter::once((gx, gy)).chain(
-            (gy - 1..=gy + 1)
-                .flat_map(|by| (gx - 1..=gx + 1).map(move |bx| (bx, by)))
-                .filter(|&b| b != (gx, gy)),
-        ) {
-            {
+        'outer: for by in gy - 1..=gy + 1 {
+            for bx in gx - 1..=gx + 1 {
                 let mut k = head[by * gw + bx];
                 while k != NONE {
                     let p = &out[k as usize];
