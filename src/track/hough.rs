@@ -687,9 +687,7 @@ fn vote_radii(opts: &HoughOptions) -> Vec<f32> {
 
 /// Accumulates the votes of `edges` for one polarity (sign -1: dark discs,
 /// step against the gradient), and lists in `seeds` every cell whose count
-/// reaches `cell_min` (each once: the count passes that value once), and in
-/// `voted` every cell whose count goes from 0 to 1 (so that the caller can
-/// reset the map's cells with votes, and only them).
+/// reaches `cell_min` (each once: the count passes that value once).
 #[allow(clippy::too_many_arguments)]
 fn vote(
     edges: &[Edge],
@@ -700,14 +698,13 @@ fn vote(
     acc: &mut [u16],
     cell_min: u16,
     seeds: &mut Vec<u32>,
-    voted: &mut Vec<u32>,
 ) {
     #[cfg(target_arch = "x86_64")]
     if has_avx2() {
         // SAFETY: the CPU has AVX2
-        return unsafe { vote_avx2(edges, w, h, radii, sign, acc, cell_min, seeds, voted) };
+        return unsafe { vote_avx2(edges, w, h, radii, sign, acc, cell_min, seeds) };
     }
-    vote_body(edges, w, h, radii, sign, acc, cell_min, seeds, voted)
+    vote_body(edges, w, h, radii, sign, acc, cell_min, seeds)
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -722,9 +719,8 @@ unsafe fn vote_avx2(
     acc: &mut [u16],
     cell_min: u16,
     seeds: &mut Vec<u32>,
-    voted: &mut Vec<u32>,
 ) {
-    vote_body(edges, w, h, radii, sign, acc, cell_min, seeds, voted)
+    vote_body(edges, w, h, radii, sign, acc, cell_min, seeds)
 }
 
 /// [`vote`], compiled with and without AVX2 (the same arithmetic).
@@ -739,115 +735,55 @@ fn vote_body(
     acc: &mut [u16],
     cell_min: u16,
     seeds: &mut Vec<u32>,
-    voted: &mut Vec<u32>,
 ) {
-    // a chunk of edges at a time: their cells at every radius (loops without
-    // stores to the map, which vectorise), whose map cells are prefetched
-    // while the counts of the chunk before are added. The same f32
-    // arithmetic as one edge at a time, and the counts are added in the
-    // same order (chunk by chunk, radius by radius)
-    if edges.is_empty() {
-        return;
-    }
-    let nr = radii.len();
-    let (mut cur, mut next) = (vec![VOTE_OUT; nr * VOTE_CH], vec![VOTE_OUT; nr * VOTE_CH]);
-    let mut chunks = edges.chunks(VOTE_CH);
-    let mut this = chunks.next().unwrap_or(&[]);
-    vote_cells(this, w, h, radii, sign, acc, &mut cur);
-    loop {
-        let following = chunks.next();
-        if let Some(c) = following {
-            vote_cells(c, w, h, radii, sign, acc, &mut next);
+    // a chunk of edges at a time: their unit normals and then, per radius,
+    // their cells (loops without stores to the map, which vectorise), then
+    // the counts. The same f32 arithmetic as one edge at a time, and the
+    // counts and seeds do not depend on the order of the votes
+    const CH: usize = 64;
+    let (wf, hf) = (w as f32, h as f32);
+    let (mut px, mut py) = ([0.0f32; CH], [0.0f32; CH]);
+    let (mut nx, mut ny) = ([0.0f32; CH], [0.0f32; CH]);
+    let mut cell = [0u32; CH];
+    const OUT: u32 = u32::MAX;
+    for chunk in edges.chunks(CH) {
+        let n = chunk.len();
+        for (k, e) in chunk.iter().enumerate() {
+            let (gx, gy) = (e.gx as f32, e.gy as f32);
+            let inv = 1.0 / (gx * gx + gy * gy).sqrt();
+            nx[k] = sign * gx * inv;
+            ny[k] = sign * gy * inv;
+            // through i32 (columns and rows fit it): u32 -> f32 does not vectorise
+            px[k] = e.x as i32 as f32;
+            py[k] = e.y as i32 as f32;
         }
-        let n = this.len();
-        for ri in 0..nr {
-            // the first votes' cells listed without a branch: each is
-            // written, and kept by advancing the length
-            voted.reserve(n);
-            let (vp, mut nv) = (voted.as_mut_ptr(), voted.len());
-            for &i in &cur[ri * VOTE_CH..ri * VOTE_CH + n] {
-                if i != VOTE_OUT {
+        for &r in radii {
+            for k in 0..n {
+                // floor(v) >= 0 iff v >= 0, floor(v) < w iff v < w (w whole), and
+                // for v >= 0 truncation is floor: the cell of the reference's
+                // floor() without a libm call
+                let vx = px[k] + r * nx[k] + 0.5;
+                let vy = py[k] + r * ny[k] + 0.5;
+                let inside = vx >= 0.0 && vy >= 0.0 && vx < wf && vy < hf;
+                // clamped into the frame (which changes only cells outside
+                // it, dropped below) and so in i32 range
+                let (cx, cy) = (vx.max(0.0).min(wf - 1.0), vy.max(0.0).min(hf - 1.0));
+                // SAFETY: 0 <= cx < w and 0 <= cy < h, which fit i32 (w * h
+                // fits u32, as the seeds' cell numbers assume)
+                let (ix, iy) =
+                    unsafe { (cx.to_int_unchecked::<i32>(), cy.to_int_unchecked::<i32>()) };
+                let i = iy as u32 * w as u32 + ix as u32;
+                cell[k] = if inside { i } else { OUT };
+            }
+            for &i in &cell[..n] {
+                if i != OUT {
                     let i = i as usize;
                     let v = acc[i].saturating_add(1);
                     acc[i] = v;
                     if v == cell_min {
                         seeds.push(i as u32);
                     }
-                    // SAFETY: nv < the length before this loop + n <= capacity
-                    unsafe { vp.add(nv).write(i as u32) };
-                    nv += (v == 1) as usize;
                 }
-            }
-            // SAFETY: the cells up to nv are written
-            unsafe { voted.set_len(nv) };
-        }
-        match following {
-            Some(c) => {
-                this = c;
-                std::mem::swap(&mut cur, &mut next);
-            }
-            None => break,
-        }
-    }
-}
-
-/// Edges voted on in one chunk by [`vote_body`].
-const VOTE_CH: usize = 128;
-/// A vote outside the map.
-const VOTE_OUT: u32 = u32::MAX;
-
-/// The cells voted for by the edges of `chunk` (at most [`VOTE_CH`]) at each
-/// radius, in `cells[radius index * VOTE_CH + edge index]` ([`VOTE_OUT`]:
-/// outside the map), and a prefetch of each map cell.
-#[inline(always)]
-fn vote_cells(
-    chunk: &[Edge],
-    w: usize,
-    h: usize,
-    radii: &[f32],
-    sign: f32,
-    acc: &[u16],
-    cells: &mut [u32],
-) {
-    let (wf, hf) = (w as f32, h as f32);
-    let (mut px, mut py) = ([0.0f32; VOTE_CH], [0.0f32; VOTE_CH]);
-    let (mut nx, mut ny) = ([0.0f32; VOTE_CH], [0.0f32; VOTE_CH]);
-    let n = chunk.len().min(VOTE_CH);
-    for (k, e) in chunk.iter().take(n).enumerate() {
-        let (gx, gy) = (e.gx as f32, e.gy as f32);
-        let inv = 1.0 / (gx * gx + gy * gy).sqrt();
-        nx[k] = sign * gx * inv;
-        ny[k] = sign * gy * inv;
-        // through i32 (columns and rows fit it): u32 -> f32 does not vectorise
-        px[k] = e.x as i32 as f32;
-        py[k] = e.y as i32 as f32;
-    }
-    for (ri, &r) in radii.iter().enumerate() {
-        let cell = &mut cells[ri * VOTE_CH..ri * VOTE_CH + n];
-        for k in 0..n {
-            // floor(v) >= 0 iff v >= 0, floor(v) < w iff v < w (w whole), and
-            // for v >= 0 truncation is floor: the cell of the reference's
-            // floor() without a libm call
-            let vx = px[k] + r * nx[k] + 0.5;
-            let vy = py[k] + r * ny[k] + 0.5;
-            let inside = vx >= 0.0 && vy >= 0.0 && vx < wf && vy < hf;
-            // clamped into the frame (which changes only cells outside
-            // it, dropped below) and so in i32 range
-            let (cx, cy) = (vx.max(0.0).min(wf - 1.0), vy.max(0.0).min(hf - 1.0));
-            // SAFETY: 0 <= cx < w and 0 <= cy < h, which fit i32 (w * h
-            // fits u32, as the seeds' cell numbers assume)
-            let (ix, iy) = unsafe { (cx.to_int_unchecked::<i32>(), cy.to_int_unchecked::<i32>()) };
-            let i = iy as u32 * w as u32 + ix as u32;
-            cell[k] = if inside { i } else { VOTE_OUT };
-        }
-        #[cfg(target_arch = "x86_64")]
-        for &i in cell.iter() {
-            if i != VOTE_OUT {
-                // SAFETY: a prefetch of a cell inside the map (a hint only)
-                unsafe {
-                    use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
-                    _mm_prefetch(acc.as_ptr().add(i as usize) as *const i8, _MM_HINT_T0)
-                };
             }
         }
     }
@@ -1303,14 +1239,6 @@ pub fn detect_stage_times(
     Ok(clock.stages)
 }
 
-/// Resets the cells of `acc` listed in `voted` to 0 and empties the list.
-fn clear_voted(acc: &mut [u16], voted: &mut Vec<u32>) {
-    for &i in voted.iter() {
-        acc[i as usize] = 0;
-    }
-    voted.clear();
-}
-
 fn coarse_circles_timed(
     frame: &GrayFrame,
     opts: &HoughOptions,
@@ -1336,38 +1264,32 @@ fn coarse_circles_timed(
     let cell_min = seed_votes(min_votes);
     let mut seeds: Vec<u32> = Vec::new();
     let mut out = Vec::new();
-    // the vote map and the list of its cells that hold votes are reused
-    // across the frames a thread measures (allocating them afresh costs page
-    // faults). The map is stored all zero: the cells that got votes are reset
-    // after use, a few 10^4 of 10^6 (clearing the whole map cost more)
+    // the vote map is reused across the frames a thread measures
+    // (allocating it afresh costs page faults). Clearing it whole measured
+    // as fast as resetting only the cells voted in (that leaves the lines
+    // the next frame votes in out of the cache, and the vote slower)
     thread_local! {
-        static MAPS: std::cell::RefCell<(Vec<u16>, Vec<u32>)> = const {
-            std::cell::RefCell::new((Vec::new(), Vec::new()))
-        };
+        static MAPS: std::cell::RefCell<Vec<u16>> = const { std::cell::RefCell::new(Vec::new()) };
     }
-    let mut maps = MAPS.with(|m| m.take());
-    let (acc, voted) = (&mut maps.0, &mut maps.1);
-    if acc.len() != w * h {
-        acc.clear();
-        acc.resize(w * h, 0);
-    }
-    debug_assert!(acc.iter().all(|&v| v == 0));
+    let mut acc = MAPS.with(|m| m.take());
+    acc.clear();
+    acc.resize(w * h, 0);
     clock.mark("clear maps");
     for (k, &pol) in polarities.iter().enumerate() {
         if k > 0 {
-            clear_voted(acc, voted);
+            acc.iter_mut().for_each(|v| *v = 0);
             clock.mark("clear maps");
         }
         let sign = if pol == Polarity::Dark { -1.0 } else { 1.0 };
         seeds.clear();
         vote(
-            &em.edges, w, h, &radii, sign, acc, cell_min, &mut seeds, voted,
+            &em.edges, w, h, &radii, sign, &mut acc, cell_min, &mut seeds,
         );
         clock.mark("vote");
-        let peaks = find_peaks_seeded(acc, w, h, &seeds, min_votes, min_dist, pol);
+        let peaks = find_peaks_seeded(&acc, w, h, &seeds, min_votes, min_dist, pol);
         clock.mark("peaks");
         for p in peaks {
-            let (cx, cy) = vote_centroid(acc, w, h, &p, (0.35 * rmin).max(2.0));
+            let (cx, cy) = vote_centroid(&acc, w, h, &p, (0.35 * rmin).max(2.0));
             let r = if radii.len() == 1 {
                 rmin
             } else {
@@ -1383,9 +1305,7 @@ fn coarse_circles_timed(
         }
     }
     clock.mark("centroid+radius");
-    clear_voted(&mut maps.0, &mut maps.1);
-    clock.mark("clear maps");
-    MAPS.with(|m| m.replace(maps));
+    MAPS.with(|m| m.replace(acc));
     if polarities.len() == 2 {
         out = drop_opposite_overlaps(out);
     }
@@ -1876,7 +1796,7 @@ pub fn fast_accumulator(
     let min_votes = (opts.min_votes_fraction * 2.0 * std::f64::consts::PI * opts.radius_min_px)
         .ceil()
         .max(3.0) as u32;
-    let (mut seeds, mut voted) = (Vec::new(), Vec::new());
+    let mut seeds = Vec::new();
     let radii = vote_radii(opts);
     vote(
         &em.edges,
@@ -1887,7 +1807,6 @@ pub fn fast_accumulator(
         &mut acc,
         seed_votes(min_votes),
         &mut seeds,
-        &mut voted,
     );
     let md = opts.min_distance_px.unwrap_or(0.75 * opts.radius_min_px);
     let peaks = find_peaks_seeded(&acc, w, h, &seeds, min_votes, md, polarity)
@@ -2066,61 +1985,6 @@ mod tests {
                 let slow = brute_force_peaks(&acc, w, h, min_votes, md);
                 assert_eq!(fast, slow, "{w}x{h} trial {trial}");
             }
-        }
-    }
-
-    /// Voting, then resetting only the cells listed as voted, leaves the map
-    /// all zero, and the votes equal one edge at a time.
-    #[test]
-    fn voted_cells_reset_the_map() {
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(12);
-        let (w, h) = (90usize, 70usize);
-        let edges: Vec<Edge> = (0..500)
-            .map(|_| Edge {
-                x: rng.random_range(1..w as u32 - 1),
-                y: rng.random_range(1..h as u32 - 1),
-                gx: rng.random_range(-1020..=1020),
-                gy: rng.random_range(-1020..=1020),
-            })
-            .filter(|e| e.gx != 0 || e.gy != 0)
-            .collect();
-        for radii in [vec![5.0f32], vec![4.0, 5.0, 6.0, 7.0]] {
-            let mut acc = vec![0u16; w * h];
-            let (mut seeds, mut voted) = (Vec::new(), Vec::new());
-            vote(
-                &edges, w, h, &radii, -1.0, &mut acc, 2, &mut seeds, &mut voted,
-            );
-            // one edge at a time, the same f32 arithmetic as the reference
-            let mut one = vec![0u16; w * h];
-            for e in &edges {
-                let (gx, gy) = (e.gx as f32, e.gy as f32);
-                let inv = 1.0 / (gx * gx + gy * gy).sqrt();
-                for &r in &radii {
-                    let vx = e.x as f32 + -r * gx * inv;
-                    let vy = e.y as f32 + -r * gy * inv;
-                    let (ix, iy) = ((vx + 0.5).floor(), (vy + 0.5).floor());
-                    if ix >= 0.0 && iy >= 0.0 && (ix as usize) < w && (iy as usize) < h {
-                        one[iy as usize * w + ix as usize] += 1;
-                    }
-                }
-            }
-            assert_eq!(acc, one);
-            let mut listed = voted.clone();
-            listed.sort_unstable();
-            let nonzero: Vec<u32> = (0..w * h)
-                .filter(|&i| acc[i] > 0)
-                .map(|i| i as u32)
-                .collect();
-            assert_eq!(listed, nonzero, "each cell with votes listed once");
-            let mut s2 = seeds.clone();
-            s2.sort_unstable();
-            let want: Vec<u32> = (0..w * h)
-                .filter(|&i| acc[i] >= 2)
-                .map(|i| i as u32)
-                .collect();
-            assert_eq!(s2, want);
-            clear_voted(&mut acc, &mut voted);
-            assert!(acc.iter().all(|&v| v == 0) && voted.is_empty());
         }
     }
 }
