@@ -276,12 +276,16 @@ fn sobel_row<T: Level>(up: &[T], mid: &[T], dn: &[T], gx: &mut [i32], gy: &mut [
 /// Noise standard deviation of one raw Sobel component, from the median
 /// absolute horizontal gradient over every 16th row (the value of rank n/2
 /// of the n values, found by counting: they are small integers).
+#[inline(always)]
 fn sobel_noise<T: Level>(px: &[T], w: usize, h: usize) -> f64 {
     if w < 3 || h < 3 {
         return 0.0;
     }
-    // |gx| <= 4 * max level; 8-bit levels count in a small table at once
-    let mut hist: Vec<u32> = vec![0; if T::NARROW { 4 * 255 + 1 } else { 0 }];
+    // |gx| <= 4 * max level; 8-bit levels count in a small table at once,
+    // in four interleaved tables (consecutive values that fall in one bin
+    // would otherwise wait for each other's count), summed at the end
+    const NB: usize = 4 * 255 + 1;
+    let mut hist4: Vec<u32> = vec![0; if T::NARROW { 4 * NB } else { 0 }];
     let mut vals: Vec<i32> = Vec::new();
     let mut row_abs: Vec<u16> = Vec::new();
     let mut n = 0usize;
@@ -292,16 +296,44 @@ fn sobel_noise<T: Level>(px: &[T], w: usize, h: usize) -> f64 {
             &px[r * w..(r + 1) * w],
             &px[(r + 1) * w..(r + 2) * w],
         );
+        // the next sampled rows are read from memory while this one is
+        // counted (a frame is often not in the cache)
+        #[cfg(target_arch = "x86_64")]
+        if r + 17 < h {
+            let next = &px[(r + 15) * w..(r + 18) * w];
+            for k in (0..next.len()).step_by(64 / std::mem::size_of::<T>()) {
+                // SAFETY: a prefetch of an element of the frame (a hint only)
+                unsafe {
+                    use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+                    _mm_prefetch(next.as_ptr().add(k) as *const i8, _MM_HINT_T0)
+                };
+            }
+        }
         if T::NARROW {
-            // |gx| of the row in a loop that vectorises, then counted
-            row_abs.clear();
-            row_abs.extend((1..w - 1).map(|c| {
-                let gx = (up[c + 1].i() + 2 * mid[c + 1].i() + dn[c + 1].i())
-                    - (up[c - 1].i() + 2 * mid[c - 1].i() + dn[c - 1].i());
-                gx.unsigned_abs() as u16
-            }));
-            for &g in &row_abs {
-                hist[g as usize] += 1;
+            // |gx| of the row in a loop that vectorises (inlined, so with
+            // the caller's AVX2), then counted
+            let n = w - 2;
+            row_abs.resize(n, 0);
+            let (u0, u2) = (&up[..n], &up[2..n + 2]);
+            let (m0, m2) = (&mid[..n], &mid[2..n + 2]);
+            let (d0, d2) = (&dn[..n], &dn[2..n + 2]);
+            for (k, o) in row_abs.iter_mut().enumerate() {
+                let gx = (u2[k].i() + 2 * m2[k].i() + d2[k].i())
+                    - (u0[k].i() + 2 * m0[k].i() + d0[k].i());
+                *o = gx.unsigned_abs() as u16;
+            }
+            let (h0, rest) = hist4.split_at_mut(NB);
+            let (h1, rest) = rest.split_at_mut(NB);
+            let (h2, h3) = rest.split_at_mut(NB);
+            let mut quads = row_abs.chunks_exact(4);
+            for q in &mut quads {
+                h0[q[0] as usize] += 1;
+                h1[q[1] as usize] += 1;
+                h2[q[2] as usize] += 1;
+                h3[q[3] as usize] += 1;
+            }
+            for &g in quads.remainder() {
+                h0[g as usize] += 1;
             }
         } else {
             for c in 1..w - 1 {
@@ -316,13 +348,18 @@ fn sobel_noise<T: Level>(px: &[T], w: usize, h: usize) -> f64 {
     if n == 0 {
         return 0.0;
     }
-    if !T::NARROW {
+    let hist: Vec<u32> = if T::NARROW {
+        (0..NB)
+            .map(|v| hist4[v] + hist4[NB + v] + hist4[2 * NB + v] + hist4[3 * NB + v])
+            .collect()
+    } else {
         let top = vals.iter().copied().max().unwrap_or(0) as usize;
-        hist = vec![0u32; top + 1];
+        let mut hist = vec![0u32; top + 1];
         for &v in &vals {
             hist[v as usize] += 1;
         }
-    }
+        hist
+    };
     let mid = n / 2;
     let mut seen = 0usize;
     let mut m = hist.len().saturating_sub(1);
@@ -442,11 +479,13 @@ fn edge_map_u8_body(px: &[u8], w: usize, h: usize, thr_raw: f64) -> EdgeMap {
     EdgeMap { edges, row_start }
 }
 
-/// The 8-bit edge map with AVX2 intrinsics: 16 pixels at a time, the Sobel
+/// The 8-bit edge map with AVX2 intrinsics, 32 pixels at a time: the Sobel
 /// components in 16-bit lanes, the squared magnitude of each pixel by one
 /// multiply-add of its interleaved (gx, gy) pair, compared with the threshold
-/// and packed to a bit mask. Only chunks with an edge store their components.
-/// The same integers as [`edge_map_typed`], so the same edges.
+/// and packed to one mask bit per pixel. A row's components go to a row
+/// buffer and its mask bits to a row bit set (stores without branches), then
+/// the set bits are visited by their trailing zeros and written as edges.
+/// The same integers as [`edge_map_typed`], so the same edges in the same order.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn edge_map_u8_avx2(px: &[u8], w: usize, h: usize, thr_raw: f64) -> EdgeMap {
@@ -454,77 +493,131 @@ unsafe fn edge_map_u8_avx2(px: &[u8], w: usize, h: usize, thr_raw: f64) -> EdgeM
     let thr2 = (thr_raw * thr_raw).min(i32::MAX as f64) as i32;
     let mut edges = edge_buffer(w * h / 32);
     let mut row_start = vec![0usize; h + 1];
+    if w < 3 || h < 3 {
+        return EdgeMap { edges, row_start };
+    }
     let tv = _mm256_set1_epi32(thr2);
-    let mut gxs = [0i16; 16];
-    let mut gys = [0i16; 16];
-    for r in 0..h {
+    // interior columns, indexed k = column - 1; the buffers hold whole words
+    let n = w - 2;
+    let words = n.div_ceil(64);
+    let mut gxr = vec![0i16; words * 64];
+    let mut gyr = vec![0i16; words * 64];
+    let mut bits = vec![0u64; words];
+    for r in 1..h - 1 {
         row_start[r] = edges.len();
-        if r == 0 || r + 1 >= h || w < 3 {
-            continue;
-        }
         let (up, mid, dn) = (
             &px[(r - 1) * w..r * w],
             &px[r * w..(r + 1) * w],
             &px[(r + 1) * w..(r + 2) * w],
         );
-        let ld = |row: &[u8], c: usize| -> __m256i {
-            debug_assert!(c + 16 <= row.len());
-            // SAFETY: c + 16 <= row.len(), checked by the loop bound below
-            unsafe { _mm256_cvtepu8_epi16(_mm_loadu_si128(row.as_ptr().add(c) as *const __m128i)) }
-        };
-        let mut c0 = 1usize;
-        // columns c0..c0+16 are interior and the loads reach column c0 + 16
-        while c0 + 16 < w {
-            let (u0, u1, u2) = (ld(up, c0 - 1), ld(up, c0), ld(up, c0 + 1));
-            let (m0, m2) = (ld(mid, c0 - 1), ld(mid, c0 + 1));
-            let (d0, d1, d2) = (ld(dn, c0 - 1), ld(dn, c0), ld(dn, c0 + 1));
-            let right = _mm256_add_epi16(_mm256_add_epi16(u2, d2), _mm256_add_epi16(m2, m2));
-            let left = _mm256_add_epi16(_mm256_add_epi16(u0, d0), _mm256_add_epi16(m0, m0));
-            let gx = _mm256_sub_epi16(right, left);
-            let down = _mm256_add_epi16(_mm256_add_epi16(d0, d2), _mm256_add_epi16(d1, d1));
-            let upper = _mm256_add_epi16(_mm256_add_epi16(u0, u2), _mm256_add_epi16(u1, u1));
-            let gy = _mm256_sub_epi16(down, upper);
-            let lo = _mm256_unpacklo_epi16(gx, gy);
-            let hi = _mm256_unpackhi_epi16(gx, gy);
-            let clo = _mm256_cmpgt_epi32(_mm256_madd_epi16(lo, lo), tv);
-            let chi = _mm256_cmpgt_epi32(_mm256_madd_epi16(hi, hi), tv);
-            // unpack and pack both work within 128-bit halves: pixel order again
-            let m16 = _mm256_packs_epi32(clo, chi);
-            let mut mask = _mm256_movemask_epi8(m16) as u32;
-            if mask != 0 {
-                _mm256_storeu_si256(gxs.as_mut_ptr() as *mut __m256i, gx);
-                _mm256_storeu_si256(gys.as_mut_ptr() as *mut __m256i, gy);
-                while mask != 0 {
-                    // two mask bits per pixel
-                    let k = (mask.trailing_zeros() / 2) as usize;
-                    mask &= !(3u32 << (2 * k));
-                    edges.push(Edge {
-                        x: (c0 + k) as u32,
-                        y: r as u32,
-                        gx: gxs[k] as i32,
-                        gy: gys[k] as i32,
-                    });
+        // 16 columns from c: zero-extended to 16-bit lanes
+        macro_rules! ld {
+            ($row:expr, $c:expr) => {{
+                let c: usize = $c;
+                debug_assert!(c + 16 <= $row.len());
+                // SAFETY: c + 16 <= row.len(), by the loop bound below
+                unsafe {
+                    _mm256_cvtepu8_epi16(_mm_loadu_si128($row.as_ptr().add(c) as *const __m128i))
                 }
-            }
-            c0 += 16;
+            }};
         }
-        // the last columns one at a time
-        for c in c0..w - 1 {
+        // (gx, gy, compare mask as 16-bit lanes) of columns c..c+16
+        macro_rules! sobel16 {
+            ($c:expr) => {{
+                let c: usize = $c;
+                let (u0, u1, u2) = (ld!(up, c - 1), ld!(up, c), ld!(up, c + 1));
+                let (m0, m2) = (ld!(mid, c - 1), ld!(mid, c + 1));
+                let (d0, d1, d2) = (ld!(dn, c - 1), ld!(dn, c), ld!(dn, c + 1));
+                let right = _mm256_add_epi16(_mm256_add_epi16(u2, d2), _mm256_add_epi16(m2, m2));
+                let left = _mm256_add_epi16(_mm256_add_epi16(u0, d0), _mm256_add_epi16(m0, m0));
+                let gx = _mm256_sub_epi16(right, left);
+                let down = _mm256_add_epi16(_mm256_add_epi16(d0, d2), _mm256_add_epi16(d1, d1));
+                let upper = _mm256_add_epi16(_mm256_add_epi16(u0, u2), _mm256_add_epi16(u1, u1));
+                let gy = _mm256_sub_epi16(down, upper);
+                let lo = _mm256_unpacklo_epi16(gx, gy);
+                let hi = _mm256_unpackhi_epi16(gx, gy);
+                let clo = _mm256_cmpgt_epi32(_mm256_madd_epi16(lo, lo), tv);
+                let chi = _mm256_cmpgt_epi32(_mm256_madd_epi16(hi, hi), tv);
+                // unpack and pack both work within 128-bit halves: pixel order again
+                (gx, gy, _mm256_packs_epi32(clo, chi))
+            }};
+        }
+        // interior columns k+1..k+33 as 32 mask bits from bit k (k + 34 <= w:
+        // the loads reach column k + 33), their components stored
+        macro_rules! block32 {
+            ($k:expr) => {{
+                let k: usize = $k;
+                let (gxa, gya, ma) = sobel16!(k + 1);
+                let (gxb, gyb, mb) = sobel16!(k + 17);
+                // SAFETY: k + 32 <= n <= the buffers' length
+                unsafe {
+                    let (x, y) = (gxr.as_mut_ptr().add(k), gyr.as_mut_ptr().add(k));
+                    _mm256_storeu_si256(x as *mut __m256i, gxa);
+                    _mm256_storeu_si256(x.add(16) as *mut __m256i, gxb);
+                    _mm256_storeu_si256(y as *mut __m256i, gya);
+                    _mm256_storeu_si256(y.add(16) as *mut __m256i, gyb);
+                }
+                // bytes [a0-7 b0-7 | a8-15 b8-15], reordered to a0-15 b0-15
+                let m8 = _mm256_permute4x64_epi64(_mm256_packs_epi16(ma, mb), 0xD8);
+                _mm256_movemask_epi8(m8) as u32
+            }};
+        }
+        bits.iter_mut().for_each(|b| *b = 0);
+        let mut k0 = 0usize;
+        while k0 + 34 <= w {
+            bits[k0 / 64] |= (block32!(k0) as u64) << (k0 % 64);
+            k0 += 32;
+        }
+        if k0 < n && n >= 32 {
+            // the last columns in a block that overlaps the one before (the
+            // same components again), keeping the bits of the new columns
+            let k = n - 32;
+            let m = (block32!(k) as u64) >> (k0 - k) << (k0 - k);
+            let (j, s) = (k / 64, k % 64);
+            bits[j] |= m << s;
+            if s > 32 {
+                bits[j + 1] |= m >> (64 - s);
+            }
+            k0 = n;
+        }
+        // the last columns of a narrow frame one at a time
+        for k in k0..n {
+            let c = k + 1;
             let i = |v: u8| v as i32;
             let x = (i(up[c + 1]) + 2 * i(mid[c + 1]) + i(dn[c + 1]))
                 - (i(up[c - 1]) + 2 * i(mid[c - 1]) + i(dn[c - 1]));
             let y = (i(dn[c - 1]) + 2 * i(dn[c]) + i(dn[c + 1]))
                 - (i(up[c - 1]) + 2 * i(up[c]) + i(up[c + 1]));
-            if x * x + y * y > thr2 {
-                edges.push(Edge {
-                    x: c as u32,
-                    y: r as u32,
-                    gx: x,
-                    gy: y,
-                });
+            gxr[k] = x as i16;
+            gyr[k] = y as i16;
+            bits[k / 64] |= ((x * x + y * y > thr2) as u64) << (k % 64);
+        }
+        // the row's edges, at most n of them
+        edges.reserve(n);
+        let mut len = edges.len();
+        let out = edges.as_mut_ptr();
+        for (j, &word) in bits.iter().enumerate() {
+            let mut m = word;
+            while m != 0 {
+                let k = j * 64 + m.trailing_zeros() as usize;
+                m &= m - 1;
+                // SAFETY: k < n (bits past n are 0) and at most n edges are
+                // written past the reserved length
+                unsafe {
+                    out.add(len).write(Edge {
+                        x: (k + 1) as u32,
+                        y: r as u32,
+                        gx: *gxr.get_unchecked(k) as i32,
+                        gy: *gyr.get_unchecked(k) as i32,
+                    });
+                }
+                len += 1;
             }
         }
+        // SAFETY: the edges up to len are written
+        unsafe { edges.set_len(len) };
     }
+    row_start[h - 1] = edges.len();
     row_start[h] = edges.len();
     EdgeMap { edges, row_start }
 }
@@ -551,6 +644,21 @@ fn edge_map_u8(px: &[u8], w: usize, h: usize, thr_raw: f64) -> EdgeMap {
     edge_map_u8_body(px, w, h, thr_raw)
 }
 
+/// [`sobel_noise`] of an 8-bit frame, compiled with AVX2 where the CPU has it
+/// (the row's |gx| loop in 16 lanes; the same integers, so the same value).
+fn sobel_noise_u8(px: &[u8], w: usize, h: usize) -> f64 {
+    #[cfg(target_arch = "x86_64")]
+    if has_avx2() {
+        #[target_feature(enable = "avx2")]
+        unsafe fn avx2(px: &[u8], w: usize, h: usize) -> f64 {
+            sobel_noise(px, w, h)
+        }
+        // SAFETY: the CPU has AVX2
+        return unsafe { avx2(px, w, h) };
+    }
+    sobel_noise(px, w, h)
+}
+
 /// The edge threshold actually used, in raw Sobel units (8x grey levels per px).
 fn raw_threshold(frame: &GrayFrame, opts: &HoughOptions) -> f64 {
     let (w, h) = (frame.width, frame.height);
@@ -558,7 +666,7 @@ fn raw_threshold(frame: &GrayFrame, opts: &HoughOptions) -> f64 {
         return 8.0 * t;
     }
     let sigma = match &frame.pixels {
-        Pixels::U8(p) => sobel_noise(p, w, h),
+        Pixels::U8(p) => sobel_noise_u8(p, w, h),
         Pixels::U16(p) => sobel_noise(p, w, h),
     };
     // Floor: 2 grey levels per px on the 8-bit scale, so a noiseless frame
@@ -717,11 +825,33 @@ fn seed_votes(min_votes: u32) -> u16 {
     min_votes.div_ceil(9).clamp(1, u16::MAX as u32) as u16
 }
 
+/// [`sum3`] with the interior cells' nine loads unrolled and unchecked.
+#[inline(always)]
+fn sum3_fast(acc: &[u16], w: usize, h: usize, c: usize, r: usize) -> u32 {
+    if r >= 1 && r + 1 < h && c >= 1 && c + 1 < w {
+        assert!(acc.len() >= w * h);
+        let i = r * w + c;
+        // SAFETY: the nine cells around an interior (c, r) lie in the w x h map
+        unsafe {
+            let a = |k: usize| *acc.get_unchecked(k) as u32;
+            (a(i - w - 1) + a(i - w) + a(i - w + 1))
+                + (a(i - 1) + a(i) + a(i + 1))
+                + (a(i + w - 1) + a(i + w) + a(i + w + 1))
+        }
+    } else {
+        sum3(acc, w, h, c, r)
+    }
+}
+
 /// Candidates (cells whose 3x3 sum reaches `min_votes`), strongest first,
 /// thinned by non-maximum suppression. `seeds` lists the cells holding at
 /// least [`seed_votes`] (any order): only their neighbourhoods can hold a
 /// candidate, so only they are visited (exact, and cheap because votes are
-/// concentrated). `seen` is a caller's map of `w * h` falses, left all false.
+/// concentrated). The seeds are bucketed by row, and the cells of each row
+/// around the seeds of that row and the two next to it are marked in a bit
+/// set of the row's columns, so that each cell is summed once (no
+/// frame-sized map of cells seen) and the candidates come in raster order,
+/// which a counting sort by sum keeps for ties.
 #[allow(clippy::too_many_arguments)]
 fn find_peaks_seeded(
     acc: &[u16],
@@ -731,38 +861,98 @@ fn find_peaks_seeded(
     min_votes: u32,
     min_dist: f64,
     polarity: Polarity,
-    seen: &mut [bool],
 ) -> Vec<Peak> {
-    let mut touched: Vec<usize> = Vec::new();
-    // (u32::MAX - sum) << 32 | index: ascending order is strongest first,
-    // ties by raster index, and u64 keys sort faster than pairs
-    let mut cands: Vec<u64> = Vec::new();
-    for &i in seeds {
-        let (r, c) = (i as usize / w, i as usize % w);
-        for rr in r.saturating_sub(1)..=(r + 1).min(h - 1) {
-            for cc in c.saturating_sub(1)..=(c + 1).min(w - 1) {
-                let i = rr * w + cc;
-                if !seen[i] {
-                    seen[i] = true;
-                    touched.push(i);
-                    let s = sum3(acc, w, h, cc, rr);
+    // (sum, index), found in raster order
+    let mut cands: Vec<(u32, usize)> = Vec::new();
+    // the seeds' columns bucketed by row (a counting sort; their order
+    // within a row does not matter), and the rows with seeds as (row, first,
+    // end) in `col` (cell numbers fit u32, and a 32-bit division is the faster)
+    let w32 = w as u32;
+    let rows: Vec<u32> = seeds.iter().map(|&i| i / w32).collect();
+    let mut start = vec![0usize; h + 1];
+    for &r in &rows {
+        start[r as usize + 1] += 1;
+    }
+    for r in 0..h {
+        start[r + 1] += start[r];
+    }
+    let mut fill = start.clone();
+    let mut col = vec![0u32; seeds.len()];
+    for (&i, &r) in seeds.iter().zip(&rows) {
+        col[fill[r as usize]] = i - r * w32;
+        fill[r as usize] += 1;
+    }
+    let groups: Vec<(usize, usize, usize)> = (0..h)
+        .filter(|&r| start[r + 1] > start[r])
+        .map(|r| (r, start[r], start[r + 1]))
+        .collect();
+    let mut cols = vec![0u64; w.div_ceil(64)];
+    // first group whose row can reach the current row, first row not done
+    let (mut g0, mut next_row) = (0usize, 0usize);
+    for gi in 0..groups.len() {
+        let r = groups[gi].0;
+        for rr in r.saturating_sub(1).max(next_row)..=(r + 1).min(h - 1) {
+            while groups[g0].0 + 1 < rr {
+                g0 += 1;
+            }
+            let (mut lo, mut hi) = (usize::MAX, 0);
+            let mut g = g0;
+            while g < groups.len() && groups[g].0 <= rr + 1 {
+                for &c in &col[groups[g].1..groups[g].2] {
+                    let c = c as usize;
+                    let (c0, c1) = (c.saturating_sub(1), (c + 1).min(w - 1));
+                    // the 1 to 3 bits of columns c0..=c1 at once
+                    let m = (1u64 << (c1 - c0 + 1)) - 1;
+                    let (j, s) = (c0 / 64, c0 % 64);
+                    cols[j] |= m << s;
+                    if s + (c1 - c0 + 1) > 64 {
+                        cols[j + 1] |= m >> (64 - s);
+                    }
+                    lo = lo.min(j);
+                    hi = hi.max(c1 / 64);
+                }
+                g += 1;
+            }
+            for (j, word) in cols.iter_mut().enumerate().take(hi + 1).skip(lo) {
+                let mut m = std::mem::take(word);
+                while m != 0 {
+                    let cc = j * 64 + m.trailing_zeros() as usize;
+                    m &= m - 1;
+                    let s = sum3_fast(acc, w, h, cc, rr);
                     if s >= min_votes {
-                        cands.push(((u32::MAX - s) as u64) << 32 | i as u64);
+                        cands.push((s, rr * w + cc));
                     }
                 }
             }
+            next_row = rr + 1;
         }
-    }
-    for i in touched {
-        seen[i] = false;
     }
     // strongest first; ties by raster index so the order is deterministic
     // (and independent of the order of the seeds)
-    cands.sort_unstable();
-    let cands = cands
-        .into_iter()
-        .map(|k| (u32::MAX - (k >> 32) as u32, (k & 0xffff_ffff) as usize))
-        .collect();
+    debug_assert!(cands.windows(2).all(|p| p[0].1 < p[1].1));
+    let top = cands.iter().map(|c| c.0).max().unwrap_or(min_votes);
+    let span = (top - min_votes) as usize + 1;
+    let cands = if span <= 4 * cands.len() + 4096 {
+        // a counting sort by sum, strongest first, stable: raster order
+        // within a sum, as found
+        let mut at = vec![0usize; span + 1];
+        for c in &cands {
+            at[(top - c.0) as usize + 1] += 1;
+        }
+        for b in 0..span {
+            at[b + 1] += at[b];
+        }
+        let mut sorted = vec![(0u32, 0usize); cands.len()];
+        for &c in &cands {
+            let b = (top - c.0) as usize;
+            sorted[at[b]] = c;
+            at[b] += 1;
+        }
+        sorted
+    } else {
+        cands.sort_unstable_by_key(|c| (u32::MAX - c.0, c.1));
+        cands
+    };
     nms(cands, w, min_dist, polarity)
 }
 
@@ -773,7 +963,7 @@ fn find_peaks_seeded(
 /// same order, so the result is the same.
 fn nms(cands: Vec<(u32, usize)>, w: usize, min_dist: f64, polarity: Polarity) -> Vec<Peak> {
     let cell = min_dist.max(1.0);
-    let rows = cands.iter().map(|c| c.1 / w.max(1)).max().unwrap_or(0) + 1;
+    let rows = cands.iter().map(|c| c.1).max().unwrap_or(0) / w.max(1) + 1;
     // cells, with a border of one all round so the 3x3 look-up needs no checks
     let gw = (w as f64 / cell) as usize + 3;
     let gh = (rows as f64 / cell) as usize + 3;
@@ -781,13 +971,18 @@ fn nms(cands: Vec<(u32, usize)>, w: usize, min_dist: f64, polarity: Polarity) ->
         return nms_hashed(cands, w, min_dist, polarity);
     }
     const NONE: u32 = u32::MAX;
+    // each column's and row's grid cell + 1 (the same division as per
+    // candidate, once per column and row)
+    let colcell: Vec<usize> = (0..w).map(|x| (x as f64 / cell) as usize + 1).collect();
+    let rowcell: Vec<usize> = (0..rows).map(|y| (y as f64 / cell) as usize + 1).collect();
     let mut head = vec![NONE; gw * gh];
     let mut next: Vec<u32> = Vec::new();
     let mut out: Vec<Peak> = Vec::new();
     let d2 = min_dist * min_dist;
     for (s, i) in cands {
-        let (x, y) = ((i % w) as f64, (i / w) as f64);
-        let (gx, gy) = ((x / cell) as usize + 1, (y / cell) as usize + 1);
+        let (ix, iy) = (i % w, i / w);
+        let (x, y) = (ix as f64, iy as f64);
+        let (gx, gy) = (colcell[ix], rowcell[iy]);
         let mut free = true;
         'outer: for by in gy - 1..=gy + 1 {
             for bx in gx - 1..=gx + 1 {
@@ -858,6 +1053,52 @@ fn nms_hashed(cands: Vec<(u32, usize)>, w: usize, min_dist: f64, polarity: Polar
 
 /// Vote-weighted mean position of the accumulator within `rad` px of a peak.
 fn vote_centroid(acc: &[u16], w: usize, h: usize, p: &Peak, rad: f64) -> (f64, f64) {
+    let (c, r) = (p.x as i64, p.y as i64);
+    let k = rad.ceil() as i64;
+    // The sums in integers while they stay below 2^53 (every count times a
+    // coordinate, over the whole square): the floating sums below are then
+    // exact integers too, the same numbers, so the same centre.
+    let cells = ((2 * k + 1) as f64).powi(2);
+    if cells * u16::MAX as f64 * w.max(h) as f64 <= 2f64.powi(52) {
+        let (mut sx, mut sy, mut s) = (0u64, 0u64, 0u64);
+        let r2 = rad * rad;
+        for rr in (r - k).max(0)..=(r + k).min(h as i64 - 1) {
+            let dy2 = (rr - r).pow(2);
+            // the cells of the row within rad: |dx| up to the last that passes
+            // the same test as the floating version (it only grows with |dx|)
+            if dy2 as f64 > r2 {
+                continue;
+            }
+            let mut dx = 0i64;
+            while dx < k && ((dy2 + (dx + 1).pow(2)) as f64) <= r2 {
+                dx += 1;
+            }
+            let (c0, c1) = (
+                (c - dx).max(0) as usize,
+                (c + dx).min(w as i64 - 1) as usize,
+            );
+            let row = &acc[rr as usize * w..rr as usize * w + w];
+            let (mut rs, mut rx) = (0u64, 0u64);
+            for (cc, &v) in row.iter().enumerate().take(c1 + 1).skip(c0) {
+                rs += v as u64;
+                rx += v as u64 * cc as u64;
+            }
+            sx += rx;
+            sy += rs * rr as u64;
+            s += rs;
+        }
+        return if s > 0 {
+            (sx as f64 / s as f64, sy as f64 / s as f64)
+        } else {
+            (p.x, p.y)
+        };
+    }
+    vote_centroid_float(acc, w, h, p, rad)
+}
+
+/// [`vote_centroid`] in floating sums, cell by cell (for sums too large for
+/// the exact integer version, and as its reference).
+fn vote_centroid_float(acc: &[u16], w: usize, h: usize, p: &Peak, rad: f64) -> (f64, f64) {
     let (c, r) = (p.x as i64, p.y as i64);
     let k = rad.ceil() as i64;
     let (mut sx, mut sy, mut s) = (0.0, 0.0, 0.0);
@@ -1033,21 +1274,16 @@ fn coarse_circles_timed(
     let cell_min = seed_votes(min_votes);
     let mut seeds: Vec<u32> = Vec::new();
     let mut out = Vec::new();
-    // the vote map and the peak finder's `seen` map are reused across the
-    // frames a thread measures (allocating them afresh costs page faults)
+    // the vote map is reused across the frames a thread measures
+    // (allocating it afresh costs page faults). Clearing it whole measured
+    // as fast as resetting only the cells voted in (that leaves the lines
+    // the next frame votes in out of the cache, and the vote slower)
     thread_local! {
-        static MAPS: std::cell::RefCell<(Vec<u16>, Vec<bool>)> = const {
-            std::cell::RefCell::new((Vec::new(), Vec::new()))
-        };
+        static MAPS: std::cell::RefCell<Vec<u16>> = const { std::cell::RefCell::new(Vec::new()) };
     }
-    let mut maps = MAPS.with(|m| m.take());
-    let (acc, seen) = (&mut maps.0, &mut maps.1);
+    let mut acc = MAPS.with(|m| m.take());
     acc.clear();
     acc.resize(w * h, 0);
-    if seen.len() != w * h {
-        seen.clear();
-        seen.resize(w * h, false);
-    }
     clock.mark("clear maps");
     for (k, &pol) in polarities.iter().enumerate() {
         if k > 0 {
@@ -1056,12 +1292,14 @@ fn coarse_circles_timed(
         }
         let sign = if pol == Polarity::Dark { -1.0 } else { 1.0 };
         seeds.clear();
-        vote(&em.edges, w, h, &radii, sign, acc, cell_min, &mut seeds);
+        vote(
+            &em.edges, w, h, &radii, sign, &mut acc, cell_min, &mut seeds,
+        );
         clock.mark("vote");
-        let peaks = find_peaks_seeded(acc, w, h, &seeds, min_votes, min_dist, pol, seen);
+        let peaks = find_peaks_seeded(&acc, w, h, &seeds, min_votes, min_dist, pol);
         clock.mark("peaks");
         for p in peaks {
-            let (cx, cy) = vote_centroid(acc, w, h, &p, (0.35 * rmin).max(2.0));
+            let (cx, cy) = vote_centroid(&acc, w, h, &p, (0.35 * rmin).max(2.0));
             let r = if radii.len() == 1 {
                 rmin
             } else {
@@ -1077,7 +1315,7 @@ fn coarse_circles_timed(
         }
     }
     clock.mark("centroid+radius");
-    MAPS.with(|m| m.replace(maps));
+    MAPS.with(|m| m.replace(acc));
     if polarities.len() == 2 {
         out = drop_opposite_overlaps(out);
     }
@@ -1846,8 +2084,7 @@ pub fn fast_accumulator(
         &mut seeds,
     );
     let md = opts.min_distance_px.unwrap_or(0.75 * opts.radius_min_px);
-    let mut seen = vec![false; w * h];
-    let peaks = find_peaks_seeded(&acc, w, h, &seeds, min_votes, md, polarity, &mut seen)
+    let peaks = find_peaks_seeded(&acc, w, h, &seeds, min_votes, md, polarity)
         .into_iter()
         .map(|p| (p.x, p.y, p.votes))
         .collect();
@@ -1872,6 +2109,16 @@ mod tests {
             (65, 7),
             (130, 33),
             (257, 20),
+            // the AVX2 path's 32-column blocks: exact, one short, an
+            // overlapping last block at each bit offset of its word
+            (33, 5),
+            (34, 5),
+            (35, 4),
+            (40, 4),
+            (66, 4),
+            (97, 4),
+            (130, 4),
+            (1024, 3),
         ] {
             let px: Vec<u8> = (0..w * h).map(|_| rng.random_range(0..=255u8)).collect();
             for thr in [0.0, 40.0, 300.0, 1500.0] {
@@ -1882,6 +2129,136 @@ mod tests {
                 assert_eq!(b.edges, c.edges, "{w}x{h} thr {thr}");
                 assert_eq!(a.row_start, c.row_start, "{w}x{h} thr {thr}");
                 assert!(thr > 100.0 || w < 5 || !c.edges.is_empty());
+            }
+        }
+    }
+
+    /// The noise estimate (AVX2 build, interleaved counting tables) is the
+    /// median |gx| over every 16th row found by sorting, divided by 0.6745.
+    #[test]
+    fn noise_estimate_equals_sorted_median() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(14);
+        for (w, h) in [(3usize, 3usize), (5, 20), (64, 40), (131, 70), (300, 33)] {
+            for spread in [0u8, 3, 40, 255] {
+                let px: Vec<u8> = (0..w * h)
+                    .map(|_| 100u8.saturating_add(rng.random_range(0..=spread)))
+                    .collect();
+                let mut vals = Vec::new();
+                let mut r = 1;
+                while r + 1 < h {
+                    for c in 1..w - 1 {
+                        let p = |cc: usize, rr: usize| px[rr * w + cc] as i32;
+                        let gx = (p(c + 1, r - 1) + 2 * p(c + 1, r) + p(c + 1, r + 1))
+                            - (p(c - 1, r - 1) + 2 * p(c - 1, r) + p(c - 1, r + 1));
+                        vals.push(gx.abs());
+                    }
+                    r += 16;
+                }
+                vals.sort_unstable();
+                let want = vals[vals.len() / 2] as f64 / 0.6745;
+                assert_eq!(sobel_noise_u8(&px, w, h), want, "{w}x{h} spread {spread}");
+                assert_eq!(sobel_noise(&px, w, h), want);
+            }
+        }
+    }
+
+    /// The vote centroid in integer sums equals the floating one bit for
+    /// bit, at the borders too and with radii that are and are not whole.
+    #[test]
+    fn integer_centroid_equals_float() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(13);
+        let (w, h) = (120usize, 90usize);
+        for trial in 0..200 {
+            let top = [3u16, 300, u16::MAX][trial % 3];
+            let acc: Vec<u16> = (0..w * h).map(|_| rng.random_range(0..=top)).collect();
+            let p = Peak {
+                x: rng.random_range(0..w) as f64,
+                y: rng.random_range(0..h) as f64,
+                votes: 0,
+                polarity: Polarity::Dark,
+            };
+            let rad = [2.0, 5.25, 7.0, 10.5, 0.35 * 17.0][trial % 5];
+            let a = vote_centroid(&acc, w, h, &p, rad);
+            let b = vote_centroid_float(&acc, w, h, &p, rad);
+            assert_eq!(
+                (a.0.to_bits(), a.1.to_bits()),
+                (b.0.to_bits(), b.1.to_bits())
+            );
+        }
+        // no votes: the peak itself
+        let acc = vec![0u16; w * h];
+        let p = Peak {
+            x: 3.0,
+            y: 4.0,
+            votes: 0,
+            polarity: Polarity::Dark,
+        };
+        assert_eq!(vote_centroid(&acc, w, h, &p, 4.0), (3.0, 4.0));
+    }
+
+    /// Every cell's 3x3 sum, the candidates reaching `min_votes`, strongest
+    /// first, then the same suppression: the obviously right peaks.
+    fn brute_force_peaks(acc: &[u16], w: usize, h: usize, min_votes: u32, md: f64) -> Vec<Peak> {
+        let mut cands = Vec::new();
+        for r in 0..h {
+            for c in 0..w {
+                let s = sum3(acc, w, h, c, r);
+                if s >= min_votes {
+                    cands.push((s, r * w + c));
+                }
+            }
+        }
+        cands.sort_by(|a, b| b.0.cmp(&a.0).then(a.1.cmp(&b.1)));
+        nms_hashed(cands, w, md, Polarity::Dark)
+    }
+
+    /// The seeded peak finder (seeds sorted into rows, a bit set of columns
+    /// per row) finds exactly the peaks of a 3x3 sum at every cell, on random
+    /// maps with clustered votes, in any order of the seeds, at the borders
+    /// too.
+    #[test]
+    fn seeded_peaks_equal_brute_force() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        for (w, h) in [
+            (1usize, 1usize),
+            (3, 2),
+            (64, 64),
+            (65, 40),
+            (130, 70),
+            (200, 129),
+        ] {
+            for trial in 0..6 {
+                let mut acc = vec![0u16; w * h];
+                // clusters of votes (some on the border), and scattered ones
+                for _ in 0..rng.random_range(0..12) {
+                    let (cx, cy) = (rng.random_range(0..w), rng.random_range(0..h));
+                    for _ in 0..rng.random_range(5..200) {
+                        let x = (cx + rng.random_range(0..5)).saturating_sub(2).min(w - 1);
+                        let y = (cy + rng.random_range(0..5)).saturating_sub(2).min(h - 1);
+                        acc[y * w + x] += 1;
+                    }
+                }
+                for _ in 0..w * h / 4 {
+                    acc[rng.random_range(0..w * h)] += 1;
+                }
+                if trial % 2 == 1 {
+                    // sums too far apart for the counting sort: the fallback
+                    acc[rng.random_range(0..w * h)] = 60000;
+                }
+                let min_votes = [3u32, 10, 29, 60][trial % 4];
+                let md = [1.0, 4.0, 11.25][trial % 3];
+                let cell_min = seed_votes(min_votes);
+                let mut seeds: Vec<u32> = (0..w * h)
+                    .filter(|&i| acc[i] >= cell_min)
+                    .map(|i| i as u32)
+                    .collect();
+                // any order
+                for k in (1..seeds.len()).rev() {
+                    seeds.swap(k, rng.random_range(0..=k));
+                }
+                let fast = find_peaks_seeded(&acc, w, h, &seeds, min_votes, md, Polarity::Dark);
+                let slow = brute_force_peaks(&acc, w, h, min_votes, md);
+                assert_eq!(fast, slow, "{w}x{h} trial {trial}");
             }
         }
     }
