@@ -104,21 +104,21 @@ impl Scratch {
                     (o << 5) | b
                 }),
         );
-        // four interleaved counts, so that a run of equal buckets does not
+        // two interleaved counts, so that a run of equal buckets does not
         // make each count wait for the one before
-        let mut count = [[0u32; OCTANTS * RING_BINS]; 4];
+        let mut count = [[0u32; OCTANTS * RING_BINS]; 2];
         for (k, &b) in self.bins.iter().enumerate() {
-            count[k % 4][b as usize] += 1;
+            count[k % 2][b as usize] += 1;
         }
         // bucket starts (per interleave), each octant's segment padded
-        let mut start = [[0usize; OCTANTS * RING_BINS]; 4];
+        let mut start = [[0u32; OCTANTS * RING_BINS]; 2];
         let mut acc = 0;
         for o in 0..OCTANTS {
             self.seg[o] = acc;
             for b in 0..RING_BINS {
                 let q = o * RING_BINS + b;
                 for (st, c) in start.iter_mut().zip(&count) {
-                    st[q] = acc;
+                    st[q] = acc as u32;
                     acc += c[q] as usize;
                 }
                 self.ring_end[o][b] = acc;
@@ -139,8 +139,8 @@ impl Scratch {
             &mut self.tv[..total],
         );
         for (k, &b) in self.bins[..n].iter().enumerate() {
-            let s = &mut start[k % 4][b as usize];
-            let j = *s;
+            let s = &mut start[k % 2][b as usize];
+            let j = *s as usize;
             *s += 1;
             // SAFETY: k < n (the slices' length), and j < total: the counting
             // sort's starts plus counts end within the padded total
@@ -749,28 +749,29 @@ fn octant_system(s: &[f64; 28]) -> ([[f64; 7]; 7], [f64; 7]) {
             n[b][a] = n[a][b];
         }
     }
-    // new parameter k as a combination of old ones: (old index, factor)
-    let t: [&[(usize, f64)]; 7] = [
-        &[(0, 1.0)],
-        &[(1, 1.0)],
-        &[(2, 1.0)],
-        &[(5, 1.0)],
-        &[(4, 1.0)],
-        &[(3, 1.0), (4, -1.0)],
-        &[(3, 1.0), (4, -1.0)],
-    ];
+    // new parameter k as old index (cx, cy, r, w, L); B and b_o are both the
+    // B' column less the A column
+    const OLD: [usize; 5] = [0, 1, 2, 5, 4];
     let mut out = [[0.0f64; 7]; 7];
     let mut rhs = [0.0f64; 7];
-    for a in 0..7 {
-        for &(i, fi) in t[a] {
-            rhs[a] += fi * s[21 + i];
-            for b in 0..7 {
-                for &(j, fj) in t[b] {
-                    out[a][b] += fi * fj * n[i][j];
-                }
-            }
+    for (a, &i) in OLD.iter().enumerate() {
+        for (b, &j) in OLD.iter().enumerate() {
+            out[a][b] = n[i][j];
         }
+        let q = n[i][3] - n[i][4];
+        out[a][5] = q;
+        out[a][6] = q;
+        out[5][a] = q;
+        out[6][a] = q;
+        rhs[a] = s[21 + i];
     }
+    let qq = n[3][3] - 2.0 * n[3][4] + n[4][4];
+    for row in &mut out[5..7] {
+        row[5] = qq;
+        row[6] = qq;
+    }
+    rhs[5] = s[24] - s[25];
+    rhs[6] = rhs[5];
     (out, rhs)
 }
 
