@@ -1589,34 +1589,60 @@ pub(crate) const OCTANT_PRIOR_PX: f64 = 2.0;
 /// out from the noise.
 pub(crate) const MIN_CONTRAST_SE: f64 = 6.0;
 
-/// Whether an octant's contrast `c` (of the disc's sign) stands out from the
-/// residual noise `scale`: by [`MIN_CONTRAST_SE`] standard errors of the
-/// difference of the mean levels of its `n_in` pixels inside and `n_out`
-/// outside the rim (weighted counts).
-#[inline]
-pub(crate) fn significant(c: f64, scale: f64, n_in: f64, n_out: f64) -> bool {
-    n_in > 0.0 && n_out > 0.0 && c >= MIN_CONTRAST_SE * scale * (1.0 / n_in + 1.0 / n_out).sqrt()
+/// An octant's weighted sums over its band pixels in the last iteration:
+/// of wt e^2 (`n_in`, pixels inside the rim) and wt (1 - e)^2 (`n_out`,
+/// outside), and of wt e r and wt (1 - e) r (their residuals).
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct OctantSums {
+    pub n_in: f64,
+    pub n_out: f64,
+    pub res_in: f64,
+    pub res_out: f64,
 }
 
-/// The contrast an octant's own pixels show: the model's contrast `c` (of
-/// the disc's sign `sign`) plus the difference of the octant's weighted mean
-/// residuals inside and outside the rim (`res_in / n_in`, `res_out /
-/// n_out`). The disc level is common to all octants, so an octant whose
-/// inside is not the disc's (a circle through a disc and the background
-/// beside it) has the model's contrast but not the pixels'.
-#[inline]
-pub(crate) fn octant_contrast(
-    c: f64,
-    sign: f64,
-    res_in: f64,
-    res_out: f64,
-    n_in: f64,
-    n_out: f64,
-) -> f64 {
-    if n_in <= 0.0 || n_out <= 0.0 {
-        return 0.0;
+impl OctantSums {
+    /// Whether the contrast the octant's own pixels show stands out from the
+    /// residual noise `scale`: the model's contrast `c` (of the disc's sign
+    /// `sign`) plus the difference of the octant's weighted mean residuals
+    /// inside and outside the rim, by [`MIN_CONTRAST_SE`] standard errors of
+    /// the difference of the mean levels inside and outside. The disc level
+    /// is common to all octants, so an octant whose inside is not the disc's
+    /// (a circle through a disc and the background beside it) has the
+    /// model's contrast but not the pixels'.
+    fn stands_out(&self, c: f64, sign: f64, scale: f64) -> bool {
+        if self.n_in <= 0.0 || self.n_out <= 0.0 {
+            return false;
+        }
+        let seen = c + sign * (self.res_in / self.n_in - self.res_out / self.n_out);
+        let se = scale * (1.0 / self.n_in + 1.0 / self.n_out).sqrt();
+        seen >= MIN_CONTRAST_SE * se
     }
-    c + sign * (res_in / n_in - res_out / n_out)
+}
+
+/// Whether a finished fit of the coarse circle `d` is a disc: at least
+/// [`MIN_OCTANTS`] active octants stand out ([`OctantSums::stands_out`];
+/// `contrast`: each octant's model contrast, of the disc's sign `sign`), the
+/// centre (cx, cy) moved by at most half a radius, the radius `r` lies in
+/// the range (1 px of slack), and the edge width `wr` has not grown to its
+/// bound, half the radius (a diffuse glow, a halo or shading, not a rim).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn fit_is_disc(
+    d: &Detection,
+    opts: &HoughOptions,
+    (cx, cy, r, wr): (f64, f64, f64, f64),
+    scale: f64,
+    sign: f64,
+    contrast: &[f64; OCTANTS],
+    active: &[bool; OCTANTS],
+    sums: &[OctantSums; OCTANTS],
+) -> bool {
+    let strong = (0..OCTANTS)
+        .filter(|&o| active[o] && sums[o].stands_out(contrast[o], sign, scale))
+        .count();
+    let moved = ((cx - d.x_px).powi(2) + (cy - d.y_px).powi(2)).sqrt();
+    let in_range = r >= opts.radius_min_px - 1.0 && r <= opts.radius_max_px + 1.0;
+    let diffuse = wr >= 0.999 * (0.5 * r).max(0.3);
+    strong >= MIN_OCTANTS && moved <= 0.5 * d.r_px && in_range && !diffuse
 }
 
 /// The octant of the offset (dx, dy): 45-degree sectors told apart by the
@@ -1724,9 +1750,7 @@ fn refine_disc_reference(
     let mut rows: Vec<(usize, [f64; 7])> = Vec::with_capacity(px.len());
     // the octants' weighted pixel counts inside and outside the rim, of the
     // last iteration
-    let (mut inside, mut outside) = ([0.0f64; OCTANTS], [0.0f64; OCTANTS]);
-    // and their weighted residual sums
-    let (mut res_in, mut res_out) = ([0.0f64; OCTANTS], [0.0f64; OCTANTS]);
+    let mut sums = [OctantSums::default(); OCTANTS];
     // the last step of the centre
     let mut last = (0.0f64, 0.0f64);
     for iter in 0..15 {
@@ -1771,14 +1795,14 @@ fn refine_disc_reference(
         let kh = 2.0 * scale;
         let mut jtj = nalgebra::DMatrix::<f64>::zeros(NP, NP);
         let mut jtr = nalgebra::DVector::<f64>::zeros(NP);
-        (inside, outside) = ([0.0; OCTANTS], [0.0; OCTANTS]);
-        (res_in, res_out) = ([0.0; OCTANTS], [0.0; OCTANTS]);
+        sums = [OctantSums::default(); OCTANTS];
         for (&(o, j), &rv) in rows.iter().zip(&res) {
             let wt = if rv.abs() <= kh { 1.0 } else { kh / rv.abs() };
-            inside[o] += wt * j[4] * j[4];
-            outside[o] += wt * j[5] * j[5];
-            res_in[o] += wt * j[4] * rv;
-            res_out[o] += wt * j[5] * rv;
+            let so = &mut sums[o];
+            so.n_in += wt * j[4] * j[4];
+            so.n_out += wt * j[5] * j[5];
+            so.res_in += wt * j[4] * rv;
+            so.res_out += wt * j[5] * rv;
             let idx = [0, 1, 2, 3, 4, 5, 6 + o];
             for a in 0..7 {
                 jtr[idx[a]] += wt * j[a] * rv;
@@ -1841,21 +1865,19 @@ fn refine_disc_reference(
             break;
         }
     }
-    let moved = ((cx - d.x_px).powi(2) + (cy - d.y_px).powi(2)).sqrt();
-    let in_range = r >= opts.radius_min_px - 1.0 && r <= opts.radius_max_px + 1.0;
     // a disc must stand out from the residual noise of its own fit (a ghost
     // in an empty gap fits with zero contrast) over enough of its rim
-    let strong = (0..OCTANTS)
-        .filter(|&o| {
-            let c = contrast(level, bg, dev[o]);
-            let seen = octant_contrast(c, sign, res_in[o], res_out[o], inside[o], outside[o]);
-            active[o] && significant(seen, scale, inside[o], outside[o])
-        })
-        .count();
-    // an edge grown as wide as its bound (half the radius) is a diffuse glow
-    // (a halo, shading), not a rim
-    let diffuse = wr >= 0.999 * (0.5 * r).max(0.3);
-    if strong < MIN_OCTANTS || moved > 0.5 * d.r_px || !in_range || diffuse {
+    let contrast = dev.map(|v| contrast(level, bg, v));
+    if !fit_is_disc(
+        d,
+        opts,
+        (cx, cy, r, wr),
+        scale,
+        sign,
+        &contrast,
+        &active,
+        &sums,
+    ) {
         return None;
     }
     Some(Detection {

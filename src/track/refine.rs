@@ -29,8 +29,8 @@
 
 use super::hough::CellMap;
 use super::hough::{
-    dist2, has_avx2, median_of, octant, octant_contrast, significant, Detection, FrontCache,
-    HoughOptions, StageClock, MIN_OCTANTS, MIN_SIDE_PX, OCTANTS, OCTANT_PRIOR_PX,
+    dist2, fit_is_disc, has_avx2, median_of, octant, Detection, FrontCache, HoughOptions,
+    OctantSums, StageClock, MIN_OCTANTS, MIN_SIDE_PX, OCTANTS, OCTANT_PRIOR_PX,
 };
 use crate::render::frames::{GrayFrame, Pixels, Polarity};
 
@@ -824,11 +824,9 @@ fn refine_disc(
     if n_active(&active) < MIN_OCTANTS {
         return None;
     }
-    // the octants' weighted pixel counts inside and outside the rim, of the
-    // last iteration
-    let (mut inside, mut outside) = ([0.0f64; OCTANTS], [0.0f64; OCTANTS]);
-    // and their weighted residual sums
-    let (mut res_in, mut res_out) = ([0.0f64; OCTANTS], [0.0f64; OCTANTS]);
+    // the octants' weighted pixel counts and residuals inside and outside
+    // the rim, of the last iteration
+    let mut osums = [OctantSums::default(); OCTANTS];
     // the last step of the centre
     let mut last = (0.0f64, 0.0f64);
     for iter in 0..15 {
@@ -894,12 +892,15 @@ fn refine_disc(
         let mut a6 = [[0.0f64; 6]; 6];
         let mut b6 = [0.0f64; 6];
         let mut loc: [Option<([f64; 6], f64, f64)>; OCTANTS] = [None; OCTANTS];
-        (inside, outside) = ([0.0; OCTANTS], [0.0; OCTANTS]);
-        (res_in, res_out) = ([0.0; OCTANTS], [0.0; OCTANTS]);
+        osums = [OctantSums::default(); OCTANTS];
         for o in (0..OCTANTS).filter(|&o| active[o]) {
             let (n, rhs) = octant_system(&sums[o]);
-            (inside[o], outside[o]) = (n[4][4], n[5][5]);
-            (res_in[o], res_out[o]) = (rhs[4], rhs[5]);
+            osums[o] = OctantSums {
+                n_in: n[4][4],
+                n_out: n[5][5],
+                res_in: rhs[4],
+                res_out: rhs[5],
+            };
             for a in 0..6 {
                 b6[a] += rhs[a];
                 for b in 0..6 {
@@ -967,21 +968,19 @@ fn refine_disc(
             break;
         }
     }
-    let moved = ((cx - d.x_px).powi(2) + (cy - d.y_px).powi(2)).sqrt();
-    let in_range = r >= opts.radius_min_px - 1.0 && r <= opts.radius_max_px + 1.0;
     // a disc must stand out from the residual noise of its own fit over
-    // enough of its rim
-    let strong = (0..OCTANTS)
-        .filter(|&o| {
-            let c = contrast(level, bg, dev[o]);
-            let seen = octant_contrast(c, sign, res_in[o], res_out[o], inside[o], outside[o]);
-            active[o] && significant(seen, scale, inside[o], outside[o])
-        })
-        .count();
-    // an edge grown as wide as its bound (half the radius) is a diffuse glow
-    // (a halo, shading), not a rim
-    let diffuse = wr >= 0.999 * (0.5 * r).max(0.3);
-    if strong < MIN_OCTANTS || moved > 0.5 * d.r_px || !in_range || diffuse {
+    // enough of its rim (the reference's test)
+    let contrast = dev.map(|v| contrast(level, bg, v));
+    if !fit_is_disc(
+        d,
+        opts,
+        (cx, cy, r, wr),
+        scale,
+        sign,
+        &contrast,
+        &active,
+        &osums,
+    ) {
         return None;
     }
     Some(Detection {
