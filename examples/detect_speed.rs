@@ -3,10 +3,11 @@
 //! contrast 140, noise sigma 4): medians over repetitions, one thread, then
 //! all threads (rayon) over a batch of frames.
 //!
-//! cargo run --release --example detect_speed -- [N_DISCS] [REPS] [coarse|full|reference]
+//! cargo run --release --example detect_speed -- [N_DISCS] [REPS] [coarse|full|reference] [nobatch]
 //!
 //! `coarse`: the Hough stage only (no refinement); `reference`: the slow
-//! reference refinement; `full` (default): `detect_circles`.
+//! reference refinement; `full` (default): `detect_circles`. `nobatch`
+//! skips the all-threads batch (for profiling the one-thread runs).
 //!
 //! One-thread figures are given twice: from wall-clock time and from the
 //! thread's CPU time (Linux `clock_gettime(CLOCK_THREAD_CPUTIME_ID)`), which a
@@ -134,6 +135,9 @@ fn main() -> anyhow::Result<()> {
         println!("  stages (CPU ms, medians): {}", line.join(", "));
     }
     // END stages
+    if args.get(3).is_some_and(|s| s == "nobatch") {
+        return Ok(());
+    }
     let batch: Vec<&GrayFrame> = (0..4).flat_map(|_| frames.iter()).collect();
     let mut tb = Vec::new();
     for _ in 0..5 {
