@@ -2,7 +2,11 @@
 //! `benches/track.rs`, more frames than the tests): recall, precision,
 //! centre and radius RMS error after Hungarian matching within half a radius.
 //!
-//! cargo run --release --example detect_accuracy -- [FRAMES_PER_CLASS]
+//! cargo run --release --example detect_accuracy -- [FRAMES_PER_CLASS] [digest]
+//!
+//! `digest` also prints, per class, a hash (FNV-1a) of every detection's
+//! x, y, r bits: two builds that print the same digests detect bit for bit
+//! the same circles (a check for refactors that must not change results).
 
 use gdamp::render::frames::{random_discs, render_frame, FrameOptions, GrayFrame, Scene};
 use gdamp::track::hough::{detect_circles, HoughOptions};
@@ -21,6 +25,7 @@ fn random_scene(rng: &mut ChaCha8Rng, w: usize, r: f64, n: usize, gap: f64) -> S
 
 fn main() -> anyhow::Result<()> {
     let n: u64 = std::env::args().nth(1).map_or(Ok(30), |s| s.parse())?;
+    let digest = std::env::args().nth(2).is_some_and(|s| s == "digest");
     let mut rng = ChaCha8Rng::seed_from_u64(2);
     let fo = FrameOptions {
         noise_sigma: 4.0,
@@ -63,10 +68,19 @@ fn main() -> anyhow::Result<()> {
     ];
     for (name, make, fo, ho) in &classes {
         let mut s = Score::default();
+        let mut hash: u64 = 0xcbf2_9ce4_8422_2325;
         for k in 0..n {
             let sc = make(&mut rng);
             let f: GrayFrame = render_frame(&sc, fo, k)?;
-            let found: Vec<Circle> = detect_circles(&f, ho)?.iter().map(Circle::from).collect();
+            let dets = detect_circles(&f, ho)?;
+            for d in &dets {
+                for v in [d.x_px, d.y_px, d.r_px] {
+                    for b in v.to_bits().to_le_bytes() {
+                        hash = (hash ^ b as u64).wrapping_mul(0x0100_0000_01b3);
+                    }
+                }
+            }
+            let found: Vec<Circle> = dets.iter().map(Circle::from).collect();
             let truth: Vec<Circle> = sc.discs.iter().map(Circle::from).collect();
             s.add(&score_circles(&found, &truth, 0.5));
         }
@@ -78,6 +92,9 @@ fn main() -> anyhow::Result<()> {
             s.radius_rms_px(),
             s.n_true
         );
+        if digest {
+            println!("  digest {hash:016x}");
+        }
     }
     Ok(())
 }

@@ -68,6 +68,11 @@ struct Scratch {
     tx: Vec<f32>,
     ty: Vec<f32>,
     tv: Vec<f32>,
+    /// Whether the levels are those of an 8-bit frame (integers 0..=255):
+    /// the starting levels' medians are then taken from histograms.
+    u8_levels: bool,
+    /// Each gathered pixel's ring for the starting levels.
+    ring: Vec<u8>,
 }
 
 /// Width of the ring-distance bins of [`Scratch::sort_by_ring`] (px).
@@ -126,12 +131,18 @@ impl Scratch {
             acc = acc.div_ceil(LANES) * LANES;
         }
         let total = acc;
-        self.tx.clear();
-        self.ty.clear();
-        self.tv.clear();
+        // every slot but the padding is written below: set only the padding
+        // (stale values elsewhere are overwritten)
         self.tx.resize(total, FAR);
         self.ty.resize(total, FAR);
         self.tv.resize(total, 0.0);
+        for o in 0..OCTANTS {
+            let end = if o + 1 < OCTANTS { self.seg[o + 1] } else { total };
+            let pad = self.ring_end[o][RING_BINS - 1]..end;
+            self.tx[pad.clone()].fill(FAR);
+            self.ty[pad.clone()].fill(FAR);
+            self.tv[pad].fill(0.0);
+        }
         let (xs, ys, vs) = (&self.xs[..n], &self.ys[..n], &self.vs[..n]);
         let (tx, ty, tv) = (
             &mut self.tx[..total],
@@ -175,20 +186,47 @@ impl Scratch {
         }
         self.all_out.clear();
         self.all_in.clear();
-        for k in 0..self.xs.len() {
-            let (x, y) = (self.xs[k] as f64, self.ys[k] as f64);
+        // 8-bit levels: the whole rings' medians from histograms (the same
+        // values: the level of rank n/2), the octants' few from selection
+        // each pixel's ring: 1 outer, 2 inner, 0 neither (the rings are
+        // disjoint), a loop that vectorises
+        self.ring.clear();
+        self.ring.extend(self.xs.iter().zip(&self.ys).map(|(&x, &y)| {
+            let (x, y) = (x as f64, y as f64);
             let d2 = x * x + y * y;
-            let v = self.vs[k] as f64;
-            if d2 >= o_lo && d2 <= o_hi {
-                self.ring_out[self.oct[k] as usize % OCTANTS].push(v);
-                self.all_out.push(v);
+            (d2 >= o_lo && d2 <= o_hi) as u8 | (((d2 >= i_lo && d2 <= i_hi) as u8) << 1)
+        }));
+        let mut hist = [[0u32; 256]; 2];
+        let mut count = [0usize; 2];
+        let u8_levels = self.u8_levels;
+        for ((&c, &vf), &o) in self.ring.iter().zip(&self.vs).zip(&self.oct) {
+            if c == 0 {
+                continue;
             }
-            if d2 >= i_lo && d2 <= i_hi {
+            let v = vf as f64;
+            if c == 1 {
+                self.ring_out[o as usize % OCTANTS].push(v);
+            }
+            if u8_levels {
+                // SAFETY: vf is an 8-bit level, an integer in 0..=255, so
+                // representable as i32 (a plain truncating conversion)
+                let b = (unsafe { vf.to_int_unchecked::<i32>() } as usize) & 255;
+                hist[(c as usize - 1) & 1][b] += 1;
+                count[(c as usize - 1) & 1] += 1;
+            } else if c == 1 {
+                self.all_out.push(v);
+            } else {
                 self.all_in.push(v);
             }
         }
-        let bg = median_of(&mut self.all_out)?;
-        let level = median_of(&mut self.all_in)?;
+        let (bg, level) = if u8_levels {
+            (rank_in(&hist[0], count[0])?, rank_in(&hist[1], count[1])?)
+        } else {
+            (
+                median_of(&mut self.all_out)?,
+                median_of(&mut self.all_in)?,
+            )
+        };
         let mut dev = [0.0; OCTANTS];
         for (d, v) in dev.iter_mut().zip(self.ring_out.iter_mut()) {
             if v.len() as f64 >= MIN_SIDE_PX {
@@ -197,6 +235,23 @@ impl Scratch {
         }
         Some((bg, level, dev))
     }
+}
+
+/// The level of rank n/2 (the value [`median_of`] gives) among the `n`
+/// levels counted in `hist` (by value 0..=255), or `None` if `n` is 0.
+fn rank_in(hist: &[u32; 256], n: usize) -> Option<f64> {
+    if n == 0 {
+        return None;
+    }
+    let k = n / 2;
+    let mut below = 0usize;
+    for (v, &c) in hist.iter().enumerate() {
+        below += c as usize;
+        if below > k {
+            return Some(v as f64);
+        }
+    }
+    None
 }
 
 /// Candidates near each other (the reference's `near`), found through a grid
@@ -551,19 +606,29 @@ fn select_rank(keys: &mut Vec<u32>, k: usize) -> u32 {
     const SHIFT: u32 = 20;
     const NB: usize = 128;
     const BASE: u32 = 0x3e00_0000 >> SHIFT; // 0.125f32
-    let mut hist = [0u32; NB];
+    // four interleaved counts (a run of equal buckets would otherwise make
+    // each increment wait for the one before)
+    let mut hist4 = [[0u32; NB]; 4];
     // bucket numbers a chunk at a time (a loop that vectorises), then counted
     let mut idx = [0u8; 256];
     for chunk in keys.chunks(256) {
         for (o, &v) in idx.iter_mut().zip(chunk) {
             *o = ((v >> SHIFT).max(BASE) - BASE).min(NB as u32 - 1) as u8;
         }
-        for &b in &idx[..chunk.len()] {
-            hist[b as usize % NB] += 1;
+        let idx = &idx[..chunk.len()];
+        let mut quads = idx.chunks_exact(4);
+        for q in &mut quads {
+            for (h, &b) in hist4.iter_mut().zip(q) {
+                h[b as usize % NB] += 1;
+            }
+        }
+        for &b in quads.remainder() {
+            hist4[0][b as usize % NB] += 1;
         }
     }
     let (mut below, mut bucket) = (0usize, 0usize);
-    for (b, &c) in hist.iter().enumerate() {
+    for b in 0..NB {
+        let c = hist4[0][b] + hist4[1][b] + hist4[2][b] + hist4[3][b];
         if below + c as usize > k {
             bucket = b;
             break;
@@ -794,6 +859,7 @@ fn refine_disc(
     };
     let mut wr = 1.0f64;
     let mut scale = f64::INFINITY;
+    sc.u8_levels = matches!(frame.pixels, Pixels::U8(_));
     // the reference's gathering: the band with this margin, again once the
     // centre and radius have moved by more than the margin less a quarter
     // pixel (a band widened by a blurred edge stays cut at the annulus)
@@ -1080,6 +1146,30 @@ mod tests {
             masked_rows += (!neigh.is_empty() && !refp.is_empty()) as usize;
         }
         assert!(masked_rows > 100, "{masked_rows}");
+    }
+
+    /// The starting levels of 8-bit frames, from histograms, equal those by
+    /// selection, on random annuli of integer levels (few, many and tied).
+    #[test]
+    fn start_levels_from_histograms_equal_selection() {
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        for case in 0..300 {
+            let n = rng.random_range(0..1500usize);
+            let top = if case % 3 == 0 { 4 } else { 256 };
+            let mut sc = Scratch::default();
+            for _ in 0..n {
+                let (x, y) = (rng.random_range(-20.0..20.0f32), rng.random_range(-20.0..20.0f32));
+                sc.xs.push(x);
+                sc.ys.push(y);
+                sc.vs.push(rng.random_range(0..top) as f32);
+                sc.oct.push(octant(x as f64, y as f64) as u8);
+            }
+            let r = rng.random_range(3.0..15.0);
+            sc.u8_levels = false;
+            let slow = sc.start_levels(r);
+            sc.u8_levels = true;
+            assert_eq!(sc.start_levels(r), slow, "case {case}, n {n}, r {r}");
+        }
     }
 
     /// The bucketed rank selection equals sorting, on random, tied,
