@@ -643,13 +643,14 @@ fn select_rank(keys: &mut Vec<u32>, k: usize) -> u32 {
     *keys.select_nth_unstable(k - below).1
 }
 
-/// Normal equations of the Huber-weighted Gauss-Newton step: the 21 upper
-/// entries of J^T W J row by row, then J^T W r, then the band pixel count.
+/// Normal equations of the Huber-weighted Gauss-Newton step, per lane: the
+/// 21 upper entries of J^T W J row by row, then J^T W r, then the band pixel
+/// count (28 accumulators, padded with 4 zero ones to whole groups of 8).
 /// Jacobian row of a pixel: `[g nx, g ny, g, 1, e, -g u]` with
 /// g = amp / w on the ramp and 0 on the flat parts.
 #[inline(always)]
-fn normal_body(xs: &[f32], ys: &[f32], vs: &[f32], m: &Model, kh: f32) -> [f64; 28] {
-    let mut acc = [[0.0f32; LANES]; 28];
+fn normal_body(xs: &[f32], ys: &[f32], vs: &[f32], m: &Model, kh: f32) -> [[f32; LANES]; 32] {
+    let mut acc = [[0.0f32; LANES]; 32];
     let ga = m.amp * m.inv_wr;
     for ((x, y), v) in xs
         .chunks_exact(LANES)
@@ -677,21 +678,17 @@ fn normal_body(xs: &[f32], ys: &[f32], vs: &[f32], m: &Model, kh: f32) -> [f64; 
             acc[27][l] += inb;
         }
     }
-    let mut out = [0.0f64; 28];
-    for (o, a) in out.iter_mut().zip(&acc) {
-        *o = a.iter().map(|&v| v as f64).sum();
-    }
-    out
+    acc
 }
 
 /// [`normal_body`] for pixels off the ramp (flat or out of band), whose
 /// Jacobian row is `[0, 0, 0, 1, e, 0]` with e = 0 or 1: only the entries
 /// (3,3), (3,4), (4,4) of J^T W J, entries 3 and 4 of J^T W r and the band
-/// count are not 0. Returns them in [`normal_body`]'s layout.
+/// count are not 0. Returns, per lane, the sums of wt, wt e (= wt e^2),
+/// wt rv, wt e rv and the band count (padded with 3 zero accumulators).
 #[inline(always)]
-fn flat_body(xs: &[f32], ys: &[f32], vs: &[f32], m: &Model, kh: f32) -> [f64; 28] {
-    // sums of wt, wt e (= wt e^2), wt rv, wt e rv, inb
-    let mut acc = [[0.0f32; LANES]; 5];
+fn flat_body(xs: &[f32], ys: &[f32], vs: &[f32], m: &Model, kh: f32) -> [[f32; LANES]; 8] {
+    let mut acc = [[0.0f32; LANES]; 8];
     for ((x, y), v) in xs
         .chunks_exact(LANES)
         .zip(ys.chunks_exact(LANES))
@@ -708,33 +705,87 @@ fn flat_body(xs: &[f32], ys: &[f32], vs: &[f32], m: &Model, kh: f32) -> [f64; 28
             acc[4][l] += inb;
         }
     }
-    let sum = |a: &[f32; LANES]| a.iter().map(|&v| v as f64).sum::<f64>();
-    let mut out = [0.0f64; 28];
-    out[15] = sum(&acc[0]);
-    out[16] = sum(&acc[1]);
-    out[18] = out[16];
-    out[24] = sum(&acc[2]);
-    out[25] = sum(&acc[3]);
-    out[27] = sum(&acc[4]);
+    acc
+}
+
+/// Each accumulator's sum over its lanes, pairwise:
+/// ((l0 + l1) + (l2 + l3)) + ((l4 + l5) + (l6 + l7)), the order of
+/// [`lane_sums_avx2`], so that both give the same bits.
+#[inline(always)]
+fn lane_sums<const N: usize>(acc: &[[f32; LANES]; N]) -> [f32; N] {
+    acc.map(|a| ((a[0] + a[1]) + (a[2] + a[3])) + ((a[4] + a[5]) + (a[6] + a[7])))
+}
+
+/// [`lane_sums`] with AVX2 horizontal adds, eight accumulators at a time
+/// (`N` a multiple of 8).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn lane_sums_avx2<const N: usize>(acc: &[[f32; LANES]; N]) -> [f32; N] {
+    use std::arch::x86_64::{
+        _mm256_add_ps, _mm256_hadd_ps, _mm256_loadu_ps, _mm256_permute2f128_ps, _mm256_storeu_ps,
+    };
+    const { assert!(N % 8 == 0) };
+    let mut out = [0.0f32; N];
+    for (g, o) in acc.chunks_exact(8).zip(out.chunks_exact_mut(8)) {
+        // SAFETY: each row is 8 contiguous f32, and o holds 8 f32
+        unsafe {
+            let v: [_; 8] = std::array::from_fn(|k| _mm256_loadu_ps(g[k].as_ptr()));
+            // per 128-bit half: (a0 + a1, a2 + a3, b0 + b1, b2 + b3)
+            let h01 = _mm256_hadd_ps(v[0], v[1]);
+            let h23 = _mm256_hadd_ps(v[2], v[3]);
+            let h45 = _mm256_hadd_ps(v[4], v[5]);
+            let h67 = _mm256_hadd_ps(v[6], v[7]);
+            // rows 0-3 (and 4-7): (l0 + l1) + (l2 + l3) in the low half,
+            // (l4 + l5) + (l6 + l7) in the high half
+            let q0 = _mm256_hadd_ps(h01, h23);
+            let q1 = _mm256_hadd_ps(h45, h67);
+            let lo = _mm256_permute2f128_ps::<0x20>(q0, q1);
+            let hi = _mm256_permute2f128_ps::<0x31>(q0, q1);
+            _mm256_storeu_ps(o.as_mut_ptr(), _mm256_add_ps(lo, hi));
+        }
+    }
     out
+}
+
+/// The 28 sums of [`normal_body`]'s layout from the lane sums of the ramp
+/// pixels (`s`) and of the flat ones (`f`, [`flat_body`]'s).
+#[inline(always)]
+fn assemble(s: &[f32; 32], f: &[f32; 8]) -> [f64; 28] {
+    let mut out = [0.0f64; 28];
+    for (o, &v) in out.iter_mut().zip(s) {
+        *o = v as f64;
+    }
+    out[15] += f[0] as f64;
+    out[16] += f[1] as f64;
+    out[18] += f[1] as f64;
+    out[24] += f[2] as f64;
+    out[25] += f[3] as f64;
+    out[27] += f[4] as f64;
+    out
+}
+
+/// [`normal_body`] over the ramp pixels and [`flat_body`] over the flat
+/// ones, summed in [`normal_body`]'s layout (the scalar path).
+#[inline(always)]
+fn normal_scalar(ramp: [&[f32]; 3], flat: [&[f32]; 3], m: &Model, kh: f32) -> [f64; 28] {
+    let s = normal_body(ramp[0], ramp[1], ramp[2], m, kh);
+    let f = flat_body(flat[0], flat[1], flat[2], m, kh);
+    assemble(&lane_sums(&s), &lane_sums(&f))
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn flat_avx2(xs: &[f32], ys: &[f32], vs: &[f32], m: &Model, kh: f32) -> [f64; 28] {
-    flat_body(xs, ys, vs, m, kh)
+unsafe fn normal_avx2(ramp: [&[f32]; 3], flat: [&[f32]; 3], m: &Model, kh: f32) -> [f64; 28] {
+    let s = normal_body(ramp[0], ramp[1], ramp[2], m, kh);
+    let f = flat_body(flat[0], flat[1], flat[2], m, kh);
+    // SAFETY: this function runs only where the CPU has AVX2
+    unsafe { assemble(&lane_sums_avx2(&s), &lane_sums_avx2(&f)) }
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn residuals_avx2(xs: &[f32], ys: &[f32], vs: &[f32], m: &Model, keys: &mut [u32]) -> usize {
     residuals_body(xs, ys, vs, m, keys)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn normal_avx2(xs: &[f32], ys: &[f32], vs: &[f32], m: &Model, kh: f32) -> [f64; 28] {
-    normal_body(xs, ys, vs, m, kh)
 }
 
 /// [`residuals_body`] over the `n` pixels from `at` (`n` a multiple of
@@ -768,30 +819,15 @@ fn normal(
 ) -> [f64; 28] {
     let n_ramp = n_ramp.min(n);
     let (r0, r1, r2) = (at, at + n_ramp, at + n);
-    let (xs, ys, vs) = (&sc.xs[r0..r1], &sc.ys[r0..r1], &sc.vs[r0..r1]);
-    let (xf, yf, vf) = (&sc.xs[r1..r2], &sc.ys[r1..r2], &sc.vs[r1..r2]);
-    let (mut s, f);
+    let ramp = [&sc.xs[r0..r1], &sc.ys[r0..r1], &sc.vs[r0..r1]];
+    let flat = [&sc.xs[r1..r2], &sc.ys[r1..r2], &sc.vs[r1..r2]];
     #[cfg(target_arch = "x86_64")]
     if avx2 {
         // SAFETY: the CPU has AVX2 (checked by the caller via has_avx2)
-        unsafe {
-            s = normal_avx2(xs, ys, vs, m, kh);
-            f = flat_avx2(xf, yf, vf, m, kh);
-        }
-    } else {
-        s = normal_body(xs, ys, vs, m, kh);
-        f = flat_body(xf, yf, vf, m, kh);
+        return unsafe { normal_avx2(ramp, flat, m, kh) };
     }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        let _ = avx2;
-        s = normal_body(xs, ys, vs, m, kh);
-        f = flat_body(xf, yf, vf, m, kh);
-    }
-    for (a, b) in s.iter_mut().zip(&f) {
-        *a += b;
-    }
-    s
+    let _ = avx2;
+    normal_scalar(ramp, flat, m, kh)
 }
 
 /// Index in the 28-entry layout of [`normal_body`] of the (a, b) entry of
@@ -1169,6 +1205,85 @@ mod tests {
             let slow = sc.start_levels(r);
             sc.u8_levels = true;
             assert_eq!(sc.start_levels(r), slow, "case {case}, n {n}, r {r}");
+        }
+    }
+
+    /// The normal equations of one octant's pixels: the same bits with and
+    /// without AVX2, and the sums of the per-pixel terms computed one by one
+    /// in f64.
+    #[test]
+    fn normal_equations_equal_plain_sums() {
+        let mut rng = ChaCha8Rng::seed_from_u64(12);
+        for case in 0..200 {
+            let m = Model {
+                ox: rng.random_range(-1.0..1.0),
+                oy: rng.random_range(-1.0..1.0),
+                r: 15.0,
+                band: 3.0,
+                inv_wr: rng.random_range(0.5..2.0),
+                bg: 200.0,
+                amp: -140.0,
+            };
+            let kh = rng.random_range(2.0..20.0f32);
+            // random pixels, those on the ramp first (the order normal()
+            // needs), each part padded to whole lane groups
+            let mut px: Vec<(bool, f32, f32, f32)> = (0..rng.random_range(1..300))
+                .map(|_| {
+                    let (a, t) = (rng.random_range(0.0..6.3f32), rng.random_range(8.0..22.0f32));
+                    let (x, y) = (t * a.cos(), t * a.sin());
+                    let on_ramp = pixel(&m, x, y, 0.0).2 > 0.0;
+                    (!on_ramp, x, y, rng.random_range(0.0..255.0f32))
+                })
+                .collect();
+            px.sort_by_key(|p| p.0);
+            let n_on = px.iter().filter(|p| !p.0).count();
+            let mut sc = Scratch::default();
+            let pad = |sc: &mut Scratch| {
+                while sc.xs.len() % LANES != 0 {
+                    sc.xs.push(FAR);
+                    sc.ys.push(FAR);
+                    sc.vs.push(0.0);
+                }
+            };
+            for (k, p) in px.iter().enumerate() {
+                if k == n_on {
+                    pad(&mut sc);
+                }
+                sc.xs.push(p.1);
+                sc.ys.push(p.2);
+                sc.vs.push(p.3);
+            }
+            pad(&mut sc);
+            let n_ramp = n_on.div_ceil(LANES) * LANES;
+            let n = sc.xs.len();
+            let scalar = normal(&sc, 0, n_ramp, n, &m, kh, false);
+            if has_avx2() {
+                let fast = normal(&sc, 0, n_ramp, n, &m, kh, true);
+                assert_eq!(fast.map(f64::to_bits), scalar.map(f64::to_bits), "case {case}");
+            }
+            let mut plain = [0.0f64; 28];
+            for k in 0..n {
+                let (inb, e, ramp, rv, nx, ny, u) = pixel(&m, sc.xs[k], sc.ys[k], sc.vs[k]);
+                let (inb, e, ramp, rv) = (inb as f64, e as f64, ramp as f64, rv as f64);
+                let wt = ((kh as f64) / rv.abs()).min(1.0) * inb;
+                let g = (m.amp * m.inv_wr) as f64 * ramp;
+                let j = [g * nx as f64, g * ny as f64, g, 1.0, e, -g * u as f64];
+                let mut q = 0;
+                for a in 0..6 {
+                    for b in a..6 {
+                        plain[q] += wt * j[a] * j[b];
+                        q += 1;
+                    }
+                }
+                for a in 0..6 {
+                    plain[21 + a] += wt * j[a] * rv;
+                }
+                plain[27] += inb;
+            }
+            for (k, (a, b)) in scalar.iter().zip(&plain).enumerate() {
+                let tol = 1e-4 * (1.0 + b.abs()) + 1e-3;
+                assert!((a - b).abs() <= tol, "case {case}, entry {k}: {a} vs {b}");
+            }
         }
     }
 
