@@ -1585,6 +1585,14 @@ pub(crate) const MIN_SIDE_PX: f64 = 3.0;
 /// keeps close to the common background.
 pub(crate) const OCTANT_PRIOR_PX: f64 = 2.0;
 
+/// Iterations of the disc fit at which the Huber scale (the robust residual
+/// sigma) is estimated anew; later ones keep the last. The first estimate
+/// is of the starting model, off by the coarse stage's error. Two would do
+/// on separate discs (clean, blur and hard frames fit the same to 0.0001
+/// px), but in a pile, where the first steps are larger, the third estimate
+/// still matters: with two, recall fell from 0.9010 to 0.8989.
+pub(crate) const SCALE_ITERS: usize = 3;
+
 /// Standard errors an octant's contrast must exceed to count as standing
 /// out from the noise.
 pub(crate) const MIN_CONTRAST_SE: f64 = 6.0;
@@ -1788,7 +1796,7 @@ fn refine_disc_reference(
         }
         // Huber weights; the scale (robust residual sigma) is settled after
         // the first iterations
-        if iter < 3 {
+        if iter < SCALE_ITERS {
             let mut absr: Vec<f64> = res.iter().map(|v| v.abs()).collect();
             scale = (1.4826 * median_of(&mut absr)?).max(1e-6 * frame.max_level());
         }

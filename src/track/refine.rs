@@ -30,7 +30,7 @@
 use super::hough::CellMap;
 use super::hough::{
     dist2, fit_is_disc, has_avx2, median_of, octant, Detection, FrontCache, HoughOptions,
-    OctantSums, StageClock, MIN_OCTANTS, MIN_SIDE_PX, OCTANTS, OCTANT_PRIOR_PX,
+    OctantSums, StageClock, MIN_OCTANTS, SCALE_ITERS, MIN_SIDE_PX, OCTANTS, OCTANT_PRIOR_PX,
 };
 use crate::render::frames::{GrayFrame, Pixels, Polarity};
 
@@ -627,8 +627,8 @@ fn select_rank(keys: &mut Vec<u32>, k: usize) -> u32 {
         }
     }
     let (mut below, mut bucket) = (0usize, 0usize);
-    for b in 0..NB {
-        let c = hist4[0][b] + hist4[1][b] + hist4[2][b] + hist4[3][b];
+    let counts = (0..NB).map(|b| hist4.iter().map(|h| h[b]).sum::<u32>());
+    for (b, c) in counts.enumerate() {
         if below + c as usize > k {
             bucket = b;
             break;
@@ -724,7 +724,7 @@ unsafe fn lane_sums_avx2<const N: usize>(acc: &[[f32; LANES]; N]) -> [f32; N] {
     use std::arch::x86_64::{
         _mm256_add_ps, _mm256_hadd_ps, _mm256_loadu_ps, _mm256_permute2f128_ps, _mm256_storeu_ps,
     };
-    const { assert!(N % 8 == 0) };
+    const { assert!(N.is_multiple_of(8)) };
     let mut out = [0.0f32; N];
     for (g, o) in acc.chunks_exact(8).zip(out.chunks_exact_mut(8)) {
         // SAFETY: each row is 8 contiguous f32, and o holds 8 f32
@@ -962,7 +962,7 @@ fn refine_disc(
             bg: (bg + dev[o]) as f32,
             amp: (level - bg - dev[o]) as f32,
         };
-        if iter < 3 {
+        if iter < SCALE_ITERS {
             // Huber scale (robust residual sigma), settled after the first
             // iterations: the value of rank count/2 of |residual|
             sc.keys.clear();
@@ -1019,12 +1019,19 @@ fn refine_disc(
             row[a] += 1e-12;
         }
         // eliminate the deviations: S = A - sum c c^T / d, b - sum c rhs / d
+        // (the upper triangle, then mirrored)
         for (c, dd, rb) in loc.iter().flatten() {
+            let cd = c.map(|v| v / dd);
             for a in 0..6 {
-                b6[a] -= c[a] * rb / dd;
-                for b in 0..6 {
-                    a6[a][b] -= c[a] * c[b] / dd;
+                b6[a] -= cd[a] * rb;
+                for b in a..6 {
+                    a6[a][b] -= cd[a] * c[b];
                 }
+            }
+        }
+        for a in 1..6 {
+            for b in 0..a {
+                a6[a][b] = a6[b][a];
             }
         }
         let ds = nalgebra::Matrix6::from_fn(|i, j| a6[i][j])
@@ -1239,7 +1246,7 @@ mod tests {
             let n_on = px.iter().filter(|p| !p.0).count();
             let mut sc = Scratch::default();
             let pad = |sc: &mut Scratch| {
-                while sc.xs.len() % LANES != 0 {
+                while !sc.xs.len().is_multiple_of(LANES) {
                     sc.xs.push(FAR);
                     sc.ys.push(FAR);
                     sc.vs.push(0.0);
