@@ -1593,6 +1593,12 @@ pub(crate) const OCTANT_PRIOR_PX: f64 = 2.0;
 /// still matters: with two, recall fell from 0.9010 to 0.8989.
 pub(crate) const SCALE_ITERS: usize = 3;
 
+/// The disc fit stops (from its third iteration on) once a step of the
+/// centre and radius is below this (px). It converges linearly, each step
+/// about a tenth of the one before (clean frames, medians: 0.047, 0.0061,
+/// 0.00075 px), so what is left after the last step is about 0.1 of it.
+pub(crate) const STOP_STEP_PX: f64 = 2e-3;
+
 /// Standard errors an octant's contrast must exceed to count as standing
 /// out from the noise.
 pub(crate) const MIN_CONTRAST_SE: f64 = 6.0;
@@ -1869,7 +1875,7 @@ fn refine_disc_reference(
         if !(cx.is_finite() && cy.is_finite() && r > 0.5) {
             return None;
         }
-        if step < 1e-3 && iter >= 2 {
+        if step < STOP_STEP_PX && iter >= 2 {
             break;
         }
     }

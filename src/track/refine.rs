@@ -30,7 +30,7 @@
 use super::hough::CellMap;
 use super::hough::{
     dist2, fit_is_disc, has_avx2, median_of, octant, Detection, FrontCache, HoughOptions,
-    OctantSums, StageClock, MIN_OCTANTS, SCALE_ITERS, MIN_SIDE_PX, OCTANTS, OCTANT_PRIOR_PX,
+    OctantSums, StageClock, MIN_OCTANTS, SCALE_ITERS, STOP_STEP_PX, MIN_SIDE_PX, OCTANTS, OCTANT_PRIOR_PX,
 };
 use crate::render::frames::{GrayFrame, Pixels, Polarity};
 
@@ -1073,7 +1073,7 @@ fn refine_disc(
         if !(cx.is_finite() && cy.is_finite() && r > 0.5) {
             return None;
         }
-        if step < 1e-3 && iter >= 2 {
+        if step < STOP_STEP_PX && iter >= 2 {
             break;
         }
     }
