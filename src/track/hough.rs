@@ -1557,6 +1557,69 @@ pub(crate) fn gather_reference(
     }
 }
 
+/// The value of rank `k` (0-based) among `keys`, the bit patterns of
+/// non-negative f32 values (ordered as the values are), interpolated in a
+/// histogram: a count over buckets of 1/64 of an octave's lower end (the
+/// exponent and 6 mantissa bits) finds the bucket that holds rank `k`, and
+/// the value is placed in it as if its keys were spread evenly (the i-th of
+/// c at (i + 1/2)/c of its width). So it is within 1.6 % of the exact value,
+/// and moves continuously with the data. A rank in the first or last bucket
+/// (values below 1/8 (1 + 1/64) or from 8128 up, the ends of the window
+/// where |residuals| in grey levels lie) is selected exactly instead.
+///
+/// The Huber scale of the disc fit is 1.4826 times this at k = n/2, the
+/// same estimator in the reference (f64 residuals, rounded to f32 for the
+/// count) and in the fast fit. `keys` may be reordered; a rank beyond them
+/// gives NaN.
+pub(crate) fn rank_value(keys: &mut [u32], k: usize) -> f64 {
+    if k >= keys.len() {
+        return f64::NAN;
+    }
+    const SHIFT: u32 = 17;
+    const NB: usize = 1024;
+    const BASE: u32 = 0x3e00_0000 >> SHIFT; // 0.125f32
+    if keys.len() > u16::MAX as usize {
+        // beyond the counts' range (a disc of thousands of px)
+        return f32::from_bits(*keys.select_nth_unstable(k).1) as f64;
+    }
+    let mut hist = [0u16; NB];
+    // bucket numbers a chunk at a time (a loop that vectorises), then counted
+    let mut idx = [0u16; 256];
+    for chunk in keys.chunks(256) {
+        for (o, &v) in idx.iter_mut().zip(chunk) {
+            *o = ((v >> SHIFT).max(BASE) - BASE).min(NB as u32 - 1) as u16;
+        }
+        for &b in &idx[..chunk.len()] {
+            hist[b as usize % NB] += 1;
+        }
+    }
+    // whole blocks of 16 buckets skipped by their sums, then bucket by bucket
+    let (mut below, mut bucket) = (0usize, NB - 1);
+    let mut start = 0;
+    for block in hist.chunks_exact(16) {
+        let s: usize = block.iter().map(|&c| c as usize).sum();
+        if below + s > k {
+            break;
+        }
+        below += s;
+        start += 16;
+    }
+    for (b, &c) in hist.iter().enumerate().skip(start) {
+        if below + c as usize > k {
+            bucket = b;
+            break;
+        }
+        below += c as usize;
+    }
+    if bucket == 0 || bucket == NB - 1 {
+        return f32::from_bits(*keys.select_nth_unstable(k).1) as f64;
+    }
+    let lo = f32::from_bits((bucket as u32 + BASE) << SHIFT) as f64;
+    let hi = f32::from_bits((bucket as u32 + 1 + BASE) << SHIFT) as f64;
+    let c = hist[bucket] as f64;
+    lo + (hi - lo) * ((k - below) as f64 + 0.5) / c
+}
+
 pub(crate) fn median_of(v: &mut [f64]) -> Option<f64> {
     if v.is_empty() {
         return None;
@@ -1803,8 +1866,9 @@ fn refine_disc_reference(
         // Huber weights; the scale (robust residual sigma) is settled after
         // the first iterations
         if iter < SCALE_ITERS {
-            let mut absr: Vec<f64> = res.iter().map(|v| v.abs()).collect();
-            scale = (1.4826 * median_of(&mut absr)?).max(1e-6 * frame.max_level());
+            let mut keys: Vec<u32> = res.iter().map(|v| (v.abs() as f32).to_bits()).collect();
+            let k = keys.len() / 2;
+            scale = (1.4826 * rank_value(&mut keys, k)).max(1e-6 * frame.max_level());
         }
         let kh = 2.0 * scale;
         let mut jtj = nalgebra::DMatrix::<f64>::zeros(NP, NP);
@@ -2125,6 +2189,71 @@ pub fn fast_accumulator(
         .map(|p| (p.x, p.y, p.votes))
         .collect();
     Ok((peaks, acc))
+}
+
+#[cfg(test)]
+mod rank_tests {
+    use super::rank_value;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// The interpolated rank value lies in the exact value's bucket (within
+    /// 1/64 of it), and equals it at the window's ends, on random,
+    /// tied, clustered, tiny, huge and infinite values.
+    #[test]
+    fn rank_value_is_within_the_exact_values_bucket() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let width = 1.0 / 64.0;
+        for n in [1usize, 2, 7, 100, 1000, 5000] {
+            for kind in 0..5 {
+                let vals: Vec<f32> = (0..n)
+                    .map(|_| match kind {
+                        0 => rng.random_range(0.0..300.0f32),
+                        1 => rng.random_range(0..4) as f32 * 0.5,
+                        2 => 10f32.powf(rng.random_range(-6.0..6.0f32)),
+                        3 => rng.random_range(0.0..0.1f32),
+                        _ => {
+                            if rng.random_bool(0.3) {
+                                f32::INFINITY
+                            } else {
+                                1.0 + rng.random_range(0.0..1e-3f32)
+                            }
+                        }
+                    })
+                    .collect();
+                let mut sorted: Vec<u32> = vals.iter().map(|v| v.to_bits()).collect();
+                sorted.sort_unstable();
+                for k in [0, n / 3, n / 2, n - 1] {
+                    let mut keys: Vec<u32> = vals.iter().map(|v| v.to_bits()).collect();
+                    let got = rank_value(&mut keys, k);
+                    let exact = f32::from_bits(sorted[k]) as f64;
+                    // the first bucket ends at 1/8 (1 + 1/64), the last
+                    // starts at 2^12 (1 + 63/64)
+                    if !(0.125 * (1.0 + width)..8128.0).contains(&exact) {
+                        assert_eq!(got, exact, "n {n} kind {kind} k {k}");
+                    } else {
+                        assert!(
+                            (got / exact - 1.0).abs() <= width,
+                            "n {n} kind {kind} k {k}: {got} vs {exact}"
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    /// Inside a bucket the value moves evenly with the rank: ranks 0..c-1
+    /// of c equal keys give c evenly spaced values.
+    #[test]
+    fn rank_value_spreads_a_buckets_keys_evenly() {
+        let keys0: Vec<u32> = vec![3.0f32.to_bits(); 10];
+        let v: Vec<f64> = (0..10).map(|k| rank_value(&mut keys0.clone(), k)).collect();
+        for w in v.windows(3) {
+            assert!(((w[2] - w[1]) - (w[1] - w[0])).abs() < 1e-12, "{v:?}");
+            assert!(w[1] > w[0]);
+        }
+        assert!(v.iter().all(|&x| (x / 3.0 - 1.0).abs() < 1.0 / 64.0), "{v:?}");
+    }
 }
 
 #[cfg(test)]

@@ -30,7 +30,7 @@
 use super::hough::CellMap;
 use super::hough::{
     dist2, fit_is_disc, has_avx2, median_of, octant, Detection, FrontCache, HoughOptions,
-    OctantSums, StageClock, MIN_OCTANTS, SCALE_ITERS, STOP_STEP_PX, MIN_SIDE_PX, OCTANTS, OCTANT_PRIOR_PX,
+    rank_value, OctantSums, StageClock, MIN_OCTANTS, SCALE_ITERS, STOP_STEP_PX, MIN_SIDE_PX, OCTANTS, OCTANT_PRIOR_PX,
 };
 use crate::render::frames::{GrayFrame, Pixels, Polarity};
 
@@ -594,55 +594,6 @@ fn residuals_body(xs: &[f32], ys: &[f32], vs: &[f32], m: &Model, keys: &mut [u32
     cnt.iter().sum::<f32>() as usize
 }
 
-/// The value of rank `k` (0-based) among `keys`, the bit patterns of
-/// non-negative f32 values (so ordered as the values are), exactly: a count
-/// over the top 10 value bits finds the bucket that holds rank `k`, and a
-/// selection among that bucket's few keys the value. `keys` is consumed.
-fn select_rank(keys: &mut Vec<u32>, k: usize) -> u32 {
-    // buckets of 1/8 octave (the exponent and 3 mantissa bits) over the 16
-    // octaves from 1/8 up, where |residuals| in grey levels lie; smaller and
-    // larger values count in the first and last bucket, and a rank that falls
-    // in either is selected among all keys instead
-    const SHIFT: u32 = 20;
-    const NB: usize = 128;
-    const BASE: u32 = 0x3e00_0000 >> SHIFT; // 0.125f32
-    // four interleaved counts (a run of equal buckets would otherwise make
-    // each increment wait for the one before)
-    let mut hist4 = [[0u32; NB]; 4];
-    // bucket numbers a chunk at a time (a loop that vectorises), then counted
-    let mut idx = [0u8; 256];
-    for chunk in keys.chunks(256) {
-        for (o, &v) in idx.iter_mut().zip(chunk) {
-            *o = ((v >> SHIFT).max(BASE) - BASE).min(NB as u32 - 1) as u8;
-        }
-        let idx = &idx[..chunk.len()];
-        let mut quads = idx.chunks_exact(4);
-        for q in &mut quads {
-            for (h, &b) in hist4.iter_mut().zip(q) {
-                h[b as usize % NB] += 1;
-            }
-        }
-        for &b in quads.remainder() {
-            hist4[0][b as usize % NB] += 1;
-        }
-    }
-    let (mut below, mut bucket) = (0usize, 0usize);
-    let counts = (0..NB).map(|b| hist4.iter().map(|h| h[b]).sum::<u32>());
-    for (b, c) in counts.enumerate() {
-        if below + c as usize > k {
-            bucket = b;
-            break;
-        }
-        below += c as usize;
-    }
-    if bucket == 0 || bucket == NB - 1 {
-        return *keys.select_nth_unstable(k).1;
-    }
-    let want = bucket as u32 + BASE;
-    keys.retain(|&v| v >> SHIFT == want);
-    *keys.select_nth_unstable(k - below).1
-}
-
 /// Normal equations of the Huber-weighted Gauss-Newton step, per lane: the
 /// 21 upper entries of J^T W J row by row, then J^T W r, then the band pixel
 /// count (28 accumulators, padded with 4 zero ones to whole groups of 8).
@@ -974,7 +925,7 @@ fn refine_disc(
             if count < 12 {
                 return None;
             }
-            let med = f32::from_bits(select_rank(&mut sc.keys, count / 2)) as f64;
+            let med = rank_value(&mut sc.keys, count / 2);
             scale = (1.4826 * med).max(1e-6 * frame.max_level());
         }
         let kh = (2.0 * scale) as f32;
@@ -1294,46 +1245,6 @@ mod tests {
         }
     }
 
-    /// The bucketed rank selection equals sorting, on random, tied,
-    /// clustered and infinite values.
-    #[test]
-    fn select_rank_equals_sorting() {
-        let mut rng = ChaCha8Rng::seed_from_u64(3);
-        for n in [1usize, 2, 7, 100, 1000] {
-            for kind in 0..4 {
-                let vals: Vec<f32> = (0..n)
-                    .map(|_| match kind {
-                        0 => rng.random_range(0.0..300.0f32),
-                        1 => rng.random_range(0..4) as f32 * 0.5,
-                        // below, in and above the histogram's window
-                        3 => 10f32.powf(rng.random_range(-6.0..6.0f32)),
-                        _ => {
-                            if rng.random_bool(0.3) {
-                                f32::INFINITY
-                            } else {
-                                1.0 + rng.random_range(0.0..1e-3f32)
-                            }
-                        }
-                    })
-                    .collect();
-                let mut sorted: Vec<u32> = vals.iter().map(|v| v.to_bits()).collect();
-                sorted.sort_unstable();
-                for k in [0, n / 2, n - 1] {
-                    let mut keys: Vec<u32> = vals.iter().map(|v| v.to_bits()).collect();
-                    assert_eq!(
-                        select_rank(&mut keys, k),
-                        sorted[k],
-                        "n {n} kind {kind} k {k}"
-                    );
-                }
-            }
-        }
-    }
-
-    /// The fast refinement finds the reference's discs, at the reference's
-    /// centres and radii to within 1e-4 px (all but 1 %, and those within
-    /// 0.02 px), on clean, blurred, touching low-contrast, 16-bit and
-    /// radius-range frames.
     #[test]
     fn fast_refinement_matches_reference() {
         let mut rng = ChaCha8Rng::seed_from_u64(11);
