@@ -68,6 +68,9 @@ struct Scratch {
     tx: Vec<f32>,
     ty: Vec<f32>,
     tv: Vec<f32>,
+    /// The column intervals the neighbours' masks cover on the current row
+    /// (of [`gather`]).
+    row_masks: Vec<(i64, i64)>,
 }
 
 /// Width of the ring-distance bins of [`Scratch::sort_by_ring`] (px).
@@ -320,11 +323,177 @@ pub(crate) fn refine_all_timed(
     out
 }
 
+/// The columns c of row `y` within `[c_lo, c_hi]` that the mask of the
+/// neighbour `(nx, ny, nr)` covers, `(c - nx)^2 + (y - ny)^2 < (nr + 1)^2`
+/// (the reference's test, the very same floating-point expression, so the
+/// decision is bit for bit the same): an interval, as the test is monotone in
+/// |c - nx|, found exactly from a square-root first guess; `None` if the mask
+/// misses the row. The ends are clipped to `[c_lo, c_hi]` (the loops stop
+/// there).
 #[inline]
-fn masked(x: f64, y: f64, neigh: &[(f64, f64, f64)]) -> bool {
-    neigh
+fn mask_span(y: f64, (nx, ny, nr): (f64, f64, f64), c_lo: i64, c_hi: i64) -> Option<(i64, i64)> {
+    let ey = (y - ny).powi(2);
+    let t = (nr + 1.0).powi(2);
+    let inside = |c: i64| (c as f64 - nx).powi(2) + ey < t;
+    // a non-empty interval holds the integer nearest nx, one of these three
+    // (a truncating cast is cheaper than `round`, a library call here)
+    let n0 = nx as i64;
+    let cm = if inside(n0) {
+        n0
+    } else if inside(n0 - 1) {
+        n0 - 1
+    } else if inside(n0 + 1) {
+        n0 + 1
+    } else {
+        return None;
+    };
+    let s = (t - ey).max(0.0).sqrt();
+    let mut a = ((nx - s) as i64).min(cm);
+    while !inside(a) {
+        a += 1;
+    }
+    while a > c_lo && inside(a - 1) {
+        a -= 1;
+    }
+    let mut b = ((nx + s) as i64).max(cm);
+    while !inside(b) {
+        b -= 1;
+    }
+    while b < c_hi && inside(b + 1) {
+        b += 1;
+    }
+    let (a, b) = (a.max(c_lo), b.min(c_hi));
+    (a <= b).then_some((a, b))
+}
+
+/// The octants along one row of the gathered square: the octant of
+/// `(c - cx, dy)` ([`octant`]) is `base + 2 (c < z) + (p <= c <= q)`, with
+/// `base` from the sign of dy, `z` the first column with `c - cx >= 0` and
+/// `[p, q]` the columns with `|dy| > |c - cx|` (empty: `p > q`), all found
+/// with `octant`'s own floating-point comparisons, and clipped to the
+/// columns `[c_lo, c_hi]` (the formula holds there).
+#[derive(Clone, Copy)]
+struct RowOctants {
+    base: u8,
+    z: i32,
+    p: i32,
+    q: i32,
+}
+
+impl RowOctants {
+    #[inline]
+    fn new(cx: f64, c0: i64, z: i64, dy: f64, c_lo: i64, c_hi: i64) -> Self {
+        // `octant`: 4 (dy < 0) + 2 (dx < 0) + (|dy| > |dx|)
+        let ady = dy.abs();
+        let steep = |c: i64| ady > (c as f64 - cx).abs();
+        // |c - cx| is smallest at c0 (the integer nearest cx)
+        let (p, q) = if steep(c0) {
+            let mut p = ((cx - ady) as i64).min(c0);
+            while !steep(p) {
+                p += 1;
+            }
+            while p > c_lo && steep(p - 1) {
+                p -= 1;
+            }
+            let mut q = ((cx + ady) as i64).max(c0);
+            while !steep(q) {
+                q -= 1;
+            }
+            while q < c_hi && steep(q + 1) {
+                q += 1;
+            }
+            (p, q)
+        } else {
+            (c_hi + 1, c_hi)
+        };
+        let clip = |c: i64| c.clamp(c_lo - 1, c_hi + 1) as i32;
+        RowOctants {
+            base: 4 * (dy < 0.0) as u8,
+            z: clip(z),
+            p: clip(p),
+            q: clip(q),
+        }
+    }
+
+    /// The octant of column `c` (in `[c_lo, c_hi]`).
+    #[inline(always)]
+    fn at(self, c: i32) -> u8 {
+        // branch-free: `x >> 31` is -1 for x < 0, else 0
+        let left = ((c - self.z) >> 31) & 2;
+        let steep = 1 + (((c - self.p) | (self.q - c)) >> 31);
+        (self.base as i32 + left + steep) as u8
+    }
+}
+
+/// Appends the pixels of columns `s0..=s1` of `row` (`s0 <= s1`, none
+/// masked) to the gathered ones (room for them reserved beforehand): x
+/// offsets from `cx`, as the reference's rows with neighbours have them,
+/// `(c - cx) as f32` (`exact_x`), or, as its rows without,
+/// `(s0 - cx) as f32 + k` (k = c - s0, in f32).
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn put_run<T: Copy + Into<f32>>(
+    row: &[T],
+    s0: i64,
+    s1: i64,
+    cx: f64,
+    dy: f64,
+    exact_x: bool,
+    o: RowOctants,
+    xs: &mut Vec<f32>,
+    ys: &mut Vec<f32>,
+    vs: &mut Vec<f32>,
+    oct: &mut Vec<u8>,
+) {
+    debug_assert!([s0, s1]
         .iter()
-        .any(|&(nx, ny, nr)| (x - nx).powi(2) + (y - ny).powi(2) < (nr + 1.0).powi(2))
+        .all(|&c| o.at(c as i32) as usize == octant(c as f64 - cx, dy)));
+    let n = (s1 - s0 + 1) as usize;
+    let at = xs.len();
+    debug_assert!(ys.len() == at && vs.len() == at && oct.len() == at);
+    // written in place by plain loops over the spare room, which vectorise
+    // (`extend` from a mapped range does not, and `resize` would write
+    // everything twice); exclusive ranges: inclusive ones do not vectorise
+    let ks = 0..n as i32;
+    let d = &mut xs.spare_capacity_mut()[..n];
+    if exact_x {
+        // s0 + k is exact in f64, so this is (c as f64 - cx) as f32
+        let sf = s0 as f64;
+        for (x, k) in d.iter_mut().zip(ks) {
+            x.write(((sf + k as f64) - cx) as f32);
+        }
+    } else {
+        let x0 = (s0 as f64 - cx) as f32;
+        for (x, k) in d.iter_mut().zip(ks) {
+            x.write(x0 + k as f32);
+        }
+    }
+    ys.spare_capacity_mut()[..n].fill(std::mem::MaybeUninit::new(dy as f32));
+    let d = &mut vs.spare_capacity_mut()[..n];
+    for (v, &p) in d.iter_mut().zip(&row[s0 as usize..=s1 as usize]) {
+        v.write(p.into());
+    }
+    // the octant is constant between the row's boundaries: fills
+    let d = &mut oct.spare_capacity_mut()[..n];
+    let mut bs = [o.z, o.p, o.q + 1];
+    bs.sort_unstable();
+    let (mut c, end, mut i) = (s0 as i32, s1 as i32 + 1, 0);
+    for b in bs.into_iter().chain([end]) {
+        let e = b.clamp(c, end);
+        if e > c {
+            let m = (e - c) as usize;
+            d[i..i + m].fill(std::mem::MaybeUninit::new(o.at(c)));
+            (i, c) = (i + m, e);
+        }
+    }
+    debug_assert_eq!(i, n);
+    // SAFETY: the n slots after each vector's length were all written above
+    unsafe {
+        xs.set_len(at + n);
+        ys.set_len(at + n);
+        vs.set_len(at + n);
+        oct.set_len(at + n);
+    }
 }
 
 /// The reference's `gather`: unmasked pixels with `lo <= rho <= hi` from
@@ -345,6 +514,10 @@ fn gather(
     }
 }
 
+/// [`gather`] for one pixel type. Each row's pixels are the columns of at
+/// most two spans (the annulus), less the intervals its neighbours' masks
+/// cover there ([`mask_span`]); the remaining runs are copied whole, their
+/// octants from the row's boundaries ([`RowOctants`]).
 #[allow(clippy::too_many_arguments)]
 #[inline]
 fn gather_typed<T: Copy + Into<f32>>(
@@ -378,6 +551,15 @@ fn gather_typed<T: Copy + Into<f32>>(
         }
     }
     let (cmin, cmax) = ((c0 - k).max(0), (c0 + k).min(w - 1));
+    let (rmin, rmax) = ((r0 - k).max(0), (r0 + k).min(h - 1));
+    // room for every pixel of the square
+    let room = ((cmax - cmin + 1).max(0) * (rmax - rmin + 1).max(0)) as usize;
+    sc.xs.reserve(room);
+    sc.ys.reserve(room);
+    sc.vs.reserve(room);
+    sc.oct.reserve(room);
+    // the first column with c - cx >= 0 (octant's dx < 0 test): c0 or c0 + 1
+    let z = c0 + (c0 as f64 - cx < 0.0) as i64;
     let Scratch {
         xs,
         ys,
@@ -385,9 +567,12 @@ fn gather_typed<T: Copy + Into<f32>>(
         oct,
         neigh,
         row_neigh,
+        row_masks,
         ..
     } = sc;
-    for rr in (r0 - k).max(0)..=(r0 + k).min(h - 1) {
+    // the integer column nearest cx has the smallest d2 of each row
+    let cm = c0;
+    for rr in rmin..=rmax {
         let dy = rr as f64 - cy;
         // the reference's test, d2 = dx^2 + dy^2 with lo2 <= d2 <= hi2, is
         // monotone in |dx|: the row's pixels are the columns of [a, b] less
@@ -396,8 +581,6 @@ fn gather_typed<T: Copy + Into<f32>>(
             let dx = c as f64 - cx;
             dx * dx + dy * dy
         };
-        // the integer column nearest cx has the smallest d2 of the row
-        let cm = cx.round() as i64;
         if d2(cm) > hi2 {
             continue;
         }
@@ -457,27 +640,43 @@ fn gather_typed<T: Copy + Into<f32>>(
         } else {
             [(a, b), (1, 0)]
         };
+        let o = RowOctants::new(cx, c0, z, dy, cmin, cmax);
+        if row_neigh.is_empty() {
+            for (s0, s1) in spans {
+                if s0 <= s1 {
+                    put_run(row, s0, s1, cx, dy, false, o, xs, ys, vs, oct);
+                }
+            }
+            continue;
+        }
+        // the masks' column intervals on this row, by their first column
+        row_masks.clear();
+        row_masks.extend(
+            row_neigh
+                .iter()
+                .filter_map(|&n| mask_span(rr as f64, n, cmin, cmax)),
+        );
+        row_masks.sort_unstable();
         for (s0, s1) in spans {
             if s0 > s1 {
                 continue;
             }
-            if row_neigh.is_empty() {
-                let span = &row[s0 as usize..=s1 as usize];
-                // an exclusive range: inclusive ones do not vectorise
-                let x0 = (s0 as f64 - cx) as f32;
-                xs.extend((0..(s1 - s0 + 1) as i32).map(|k| x0 + k as f32));
-                ys.extend(std::iter::repeat_n(dy as f32, (s1 - s0 + 1) as usize));
-                vs.extend(span.iter().map(|&v| Into::<f32>::into(v)));
-                oct.extend((s0..s1 + 1).map(|c| octant(c as f64 - cx, dy) as u8));
-            } else {
-                for c in s0..=s1 {
-                    if !masked(c as f64, rr as f64, row_neigh) {
-                        xs.push((c as f64 - cx) as f32);
-                        ys.push(dy as f32);
-                        vs.push(row[c as usize].into());
-                        oct.push(octant(c as f64 - cx, dy) as u8);
-                    }
+            // the span less the masks: the runs between them
+            let mut c = s0;
+            for &(ma, mb) in row_masks.iter() {
+                if ma > s1 {
+                    break;
                 }
+                if mb < c {
+                    continue;
+                }
+                if ma > c {
+                    put_run(row, c, ma - 1, cx, dy, true, o, xs, ys, vs, oct);
+                }
+                c = mb + 1;
+            }
+            if c <= s1 {
+                put_run(row, c, s1, cx, dy, true, o, xs, ys, vs, oct);
             }
         }
     }
@@ -1080,6 +1279,110 @@ mod tests {
             masked_rows += (!neigh.is_empty() && !refp.is_empty()) as usize;
         }
         assert!(masked_rows > 100, "{masked_rows}");
+    }
+
+    /// A coordinate for the gather tests: often a whole or half pixel (ties:
+    /// pixels exactly on a ring, on a mask's edge, on an octant boundary),
+    /// else random.
+    fn coord(rng: &mut ChaCha8Rng, lo: f64, hi: f64) -> f64 {
+        let x = rng.random_range(lo..hi);
+        match rng.random_range(0..4) {
+            0 => x.round(),
+            1 => (2.0 * x).round() / 2.0,
+            _ => x,
+        }
+    }
+
+    /// Column-interval masks and run-wise octants give exactly the
+    /// reference's pixels (same set, raster order, levels, octants; offsets
+    /// to f32 rounding), for 8- and 16-bit frames of random levels, random
+    /// centres (whole, half or fractional, in and partly out of the frame),
+    /// annuli with and without a hole, and 0 to 6 neighbours at all
+    /// distances, often with whole-pixel centres and radii so that mask
+    /// edges, ring edges and octant boundaries fall exactly on pixels.
+    #[test]
+    fn gather_equals_reference_with_ties_and_masks() {
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let (w, h) = (83, 61);
+        let mut sc = Scratch::default();
+        let mut refp = Vec::new();
+        let mut open = Vec::new();
+        // cases where the masks removed pixels; pixels on a mask's edge, at
+        // dx = 0, at |dx| = |dy|; cases with a hole
+        let (mut masked_cases, mut edge_ties, mut dx0, mut diag, mut holes) = (0, 0, 0, 0, 0);
+        for bits in [8u8, 16] {
+            let top = if bits == 8 { 255.0 } else { 65535.0 };
+            let levels: Vec<f64> = (0..w * h).map(|_| rng.random_range(0.0..top)).collect();
+            let f = GrayFrame::from_f64(w, h, &levels, bits).unwrap();
+            for _ in 0..6000 {
+                let cx = coord(&mut rng, -6.0, w as f64 + 6.0);
+                // the same fraction as cx: |dx| = |dy| on pixels
+                let cy = if rng.random_bool(0.2) {
+                    cx - cx.floor() + rng.random_range(-6..h as i64 + 6) as f64
+                } else {
+                    coord(&mut rng, -6.0, h as f64 + 6.0)
+                };
+                let lo = if rng.random_bool(0.3) {
+                    0.0
+                } else {
+                    coord(&mut rng, 0.0, 16.0)
+                };
+                let hi = lo + coord(&mut rng, 0.5, 12.0);
+                let neigh: Vec<(f64, f64, f64)> = (0..rng.random_range(0..=6))
+                    .map(|_| {
+                        let nr = coord(&mut rng, 1.0, 15.0);
+                        let d = rng.random_range(0.0..hi + nr + 3.0);
+                        let a: f64 = rng.random_range(0.0..std::f64::consts::TAU);
+                        let (nx, ny) = (cx + d * a.cos(), cy + d * a.sin());
+                        if rng.random_bool(0.5) {
+                            (nx.round(), ny.round(), nr.round())
+                        } else {
+                            (nx, ny, nr)
+                        }
+                    })
+                    .collect();
+                gather(&f, cx, cy, lo, hi, &neigh, &mut sc);
+                gather_reference(&f, cx, cy, lo, hi, &neigh, &mut refp);
+                let case = format!("{bits} bits ({cx}, {cy}) {lo}..{hi} {neigh:?}");
+                assert_eq!(sc.xs.len(), refp.len(), "{case}");
+                assert_eq!(sc.ys.len(), refp.len(), "{case}");
+                assert_eq!(sc.vs.len(), refp.len(), "{case}");
+                assert_eq!(sc.oct.len(), refp.len(), "{case}");
+                for (k, p) in refp.iter().enumerate() {
+                    let (dx, dy) = (p.0 - cx, p.1 - cy);
+                    assert!((sc.xs[k] as f64 - dx).abs() < 1e-4, "{case}: {k}");
+                    assert_eq!(sc.ys[k], dy as f32, "{case}: {k}");
+                    assert_eq!(sc.vs[k] as f64, p.2, "{case}: {k}");
+                    assert_eq!(sc.oct[k] as usize, octant(dx, dy), "{case}: {k}");
+                    dx0 += (dx == 0.0) as usize;
+                    diag += (dx.abs() == dy.abs()) as usize;
+                }
+                gather_reference(&f, cx, cy, lo, hi, &[], &mut open);
+                masked_cases += (open.len() > refp.len()) as usize;
+                holes += (lo > 0.0 && !refp.is_empty()) as usize;
+                // unmasked pixels exactly on a mask's edge
+                edge_ties += open
+                    .iter()
+                    .filter(|p| {
+                        neigh.iter().any(|&(nx, ny, nr)| {
+                            (p.0 - nx).powi(2) + (p.1 - ny).powi(2) == (nr + 1.0).powi(2)
+                        })
+                    })
+                    .count();
+                let r = rng.random_range(3.0..12.0);
+                let oct: Vec<usize> = refp.iter().map(|p| octant(p.0 - cx, p.1 - cy)).collect();
+                assert_eq!(
+                    sc.start_levels(r),
+                    start_levels_reference(&refp, &oct, cx, cy, r),
+                    "{case}"
+                );
+            }
+        }
+        assert!(masked_cases > 3000, "{masked_cases}");
+        assert!(holes > 3000, "{holes}");
+        assert!(edge_ties > 1000, "{edge_ties}");
+        assert!(dx0 > 1000, "{dx0}");
+        assert!(diag > 1000, "{diag}");
     }
 
     /// The bucketed rank selection equals sorting, on random, tied,
