@@ -425,6 +425,9 @@ impl RowOctants {
     }
 }
 
+/// The octant bytes [`put_run`] stores at a time (and the spare room it needs).
+const OCT_SPILL: usize = 8;
+
 /// Appends the pixels of columns `s0..=s1` of `row` (`s0 <= s1`, none
 /// masked) to the gathered ones (room for them reserved beforehand): x
 /// offsets from `cx`, as the reference's rows with neighbours have them,
@@ -473,16 +476,29 @@ fn put_run<T: Copy + Into<f32>>(
     for (v, &p) in d.iter_mut().zip(&row[s0 as usize..=s1 as usize]) {
         v.write(p.into());
     }
-    // the octant is constant between the row's boundaries: fills
-    let d = &mut oct.spare_capacity_mut()[..n];
-    let mut bs = [o.z, o.p, o.q + 1];
-    bs.sort_unstable();
+    // the octant is constant between the row's boundaries (in order; p <= q + 1):
+    // each segment filled by 8-byte stores, the last one reaching up to 7
+    // slots past its end (spare room, or the next segment's, written next)
+    let d = &mut oct.spare_capacity_mut()[..n + OCT_SPILL];
+    let (p, q1, z) = (o.p, o.q + 1, o.z);
+    let bs = if z <= p {
+        [z, p, q1]
+    } else if z <= q1 {
+        [p, z, q1]
+    } else {
+        [p, q1, z]
+    };
     let (mut c, end, mut i) = (s0 as i32, s1 as i32 + 1, 0);
     for b in bs.into_iter().chain([end]) {
         let e = b.clamp(c, end);
         if e > c {
             let m = (e - c) as usize;
-            d[i..i + m].fill(std::mem::MaybeUninit::new(o.at(c)));
+            let pat = [std::mem::MaybeUninit::new(o.at(c)); OCT_SPILL];
+            let mut j = i;
+            while j < i + m {
+                d[j..j + OCT_SPILL].copy_from_slice(&pat);
+                j += OCT_SPILL;
+            }
             (i, c) = (i + m, e);
         }
     }
@@ -557,7 +573,7 @@ fn gather_typed<T: Copy + Into<f32>>(
     sc.xs.reserve(room);
     sc.ys.reserve(room);
     sc.vs.reserve(room);
-    sc.oct.reserve(room);
+    sc.oct.reserve(room + OCT_SPILL);
     // the first column with c - cx >= 0 (octant's dx < 0 test): c0 or c0 + 1
     let z = c0 + (c0 as f64 - cx < 0.0) as i64;
     let Scratch {
