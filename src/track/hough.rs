@@ -2252,7 +2252,10 @@ mod rank_tests {
             assert!(((w[2] - w[1]) - (w[1] - w[0])).abs() < 1e-12, "{v:?}");
             assert!(w[1] > w[0]);
         }
-        assert!(v.iter().all(|&x| (x / 3.0 - 1.0).abs() < 1.0 / 64.0), "{v:?}");
+        assert!(
+            v.iter().all(|&x| (x / 3.0 - 1.0).abs() < 1.0 / 64.0),
+            "{v:?}"
+        );
     }
 }
 
