@@ -54,6 +54,8 @@ struct Scratch {
     /// The levels of each octant's outer ring, and of the whole outer and
     /// inner rings (for the starting levels).
     ring_out: [Vec<f64>; OCTANTS],
+    /// The same for 8-bit levels.
+    ring_out_u8: [Vec<u8>; OCTANTS],
     all_out: Vec<f64>,
     all_in: Vec<f64>,
     /// The neighbours whose masks reach the gathered square, and those
@@ -192,6 +194,9 @@ impl Scratch {
         for v in self.ring_out.iter_mut() {
             v.clear();
         }
+        for v in self.ring_out_u8.iter_mut() {
+            v.clear();
+        }
         self.all_out.clear();
         self.all_in.clear();
         // 8-bit levels: the whole rings' medians from histograms (the same
@@ -212,17 +217,20 @@ impl Scratch {
             if c == 0 {
                 continue;
             }
-            let v = vf as f64;
-            if c == 1 {
-                self.ring_out[o as usize % OCTANTS].push(v);
-            }
             if u8_levels {
                 // SAFETY: vf is an 8-bit level, an integer in 0..=255, so
                 // representable as i32 (a plain truncating conversion)
                 let b = (unsafe { vf.to_int_unchecked::<i32>() } as usize) & 255;
                 hist[(c as usize - 1) & 1][b] += 1;
                 count[(c as usize - 1) & 1] += 1;
-            } else if c == 1 {
+                if c == 1 {
+                    self.ring_out_u8[o as usize % OCTANTS].push(b as u8);
+                }
+                continue;
+            }
+            let v = vf as f64;
+            if c == 1 {
+                self.ring_out[o as usize % OCTANTS].push(v);
                 self.all_out.push(v);
             } else {
                 self.all_in.push(v);
@@ -234,9 +242,19 @@ impl Scratch {
             (median_of(&mut self.all_out)?, median_of(&mut self.all_in)?)
         };
         let mut dev = [0.0; OCTANTS];
-        for (d, v) in dev.iter_mut().zip(self.ring_out.iter_mut()) {
-            if v.len() as f64 >= MIN_SIDE_PX {
-                *d = median_of(v)? - bg;
+        for (o, d) in dev.iter_mut().enumerate() {
+            if u8_levels {
+                let v = &mut self.ring_out_u8[o];
+                if v.len() as f64 >= MIN_SIDE_PX {
+                    // the level of rank n/2, as median_of takes it
+                    let m = v.len() / 2;
+                    *d = *v.select_nth_unstable(m).1 as f64 - bg;
+                }
+            } else {
+                let v = &mut self.ring_out[o];
+                if v.len() as f64 >= MIN_SIDE_PX {
+                    *d = median_of(v)? - bg;
+                }
             }
         }
         Some((bg, level, dev))
