@@ -118,8 +118,13 @@ impl Scratch {
         // two interleaved counts, so that a run of equal buckets does not
         // make each count wait for the one before
         let mut count = [[0u32; OCTANTS * RING_BINS]; 2];
-        for (k, &b) in self.bins.iter().enumerate() {
-            count[k % 2][b as usize] += 1;
+        let mut pairs = self.bins.chunks_exact(2);
+        for p in &mut pairs {
+            count[0][p[0] as usize] += 1;
+            count[1][p[1] as usize] += 1;
+        }
+        for &b in pairs.remainder() {
+            count[0][b as usize] += 1;
         }
         // bucket starts (per interleave), each octant's segment padded
         let mut start = [[0u32; OCTANTS * RING_BINS]; 2];
@@ -159,18 +164,29 @@ impl Scratch {
             &mut self.ty[..total],
             &mut self.tv[..total],
         );
-        for (k, &b) in self.bins[..n].iter().enumerate() {
-            let s = &mut start[k % 2][b as usize];
-            let j = *s as usize;
-            *s += 1;
-            // SAFETY: k < n (the slices' length), and j < total: the counting
-            // sort's starts plus counts end within the padded total
-            debug_assert!(j < total);
+        // pixel k goes to the next slot of its bucket in interleave k % 2
+        let mut put = |k: usize, half: usize| {
+            // SAFETY: k < n (the slices' length), and the slot j < total:
+            // the counting sort's starts plus counts end within the padded
+            // total
             unsafe {
+                let s = start
+                    .get_unchecked_mut(half)
+                    .get_unchecked_mut(*self.bins.get_unchecked(k) as usize);
+                let j = *s as usize;
+                *s += 1;
+                debug_assert!(j < total);
                 *tx.get_unchecked_mut(j) = *xs.get_unchecked(k);
                 *ty.get_unchecked_mut(j) = *ys.get_unchecked(k);
                 *tv.get_unchecked_mut(j) = *vs.get_unchecked(k);
             }
+        };
+        for k in (0..n & !1).step_by(2) {
+            put(k, 0);
+            put(k + 1, 1);
+        }
+        if n % 2 == 1 {
+            put(n - 1, 0);
         }
         std::mem::swap(&mut self.xs, &mut self.tx);
         std::mem::swap(&mut self.ys, &mut self.ty);
