@@ -54,8 +54,8 @@ struct Scratch {
     /// The levels of each octant's outer ring, and of the whole outer and
     /// inner rings (for the starting levels).
     ring_out: [Vec<f64>; OCTANTS],
-    /// The same for 8-bit levels.
-    ring_out_u8: [Vec<u8>; OCTANTS],
+    /// The same for 8-bit levels, octant o's from o n (n pixels gathered).
+    oct_u8: Vec<u8>,
     all_out: Vec<f64>,
     all_in: Vec<f64>,
     /// The neighbours whose masks reach the gathered square, and those
@@ -210,38 +210,56 @@ impl Scratch {
         for v in self.ring_out.iter_mut() {
             v.clear();
         }
-        for v in self.ring_out_u8.iter_mut() {
-            v.clear();
-        }
         self.all_out.clear();
         self.all_in.clear();
         // 8-bit levels: the whole rings' medians from histograms (the same
-        // values: the level of rank n/2), the octants' few from selection
-        // each pixel's ring: 1 outer, 2 inner, 0 neither (the rings are
+        // values: the level of rank n/2), the octants' few from selection.
+        // Each pixel's ring: 1 outer, 2 inner, 0 neither (the rings are
         // disjoint), a loop that vectorises
-        self.ring.clear();
-        self.ring
-            .extend(self.xs.iter().zip(&self.ys).map(|(&x, &y)| {
-                let (x, y) = (x as f64, y as f64);
-                let d2 = x * x + y * y;
-                (d2 >= o_lo && d2 <= o_hi) as u8 | (((d2 >= i_lo && d2 <= i_hi) as u8) << 1)
-            }));
-        let mut hist = [[0u32; 256]; 2];
-        let mut count = [0usize; 2];
-        let u8_levels = self.u8_levels;
-        for ((&c, &vf), &o) in self.ring.iter().zip(&self.vs).zip(&self.oct) {
-            if c == 0 {
-                continue;
-            }
-            if u8_levels {
+        let n = self.xs.len();
+        self.ring.resize(n, 0);
+        let (xs, ys) = (&self.xs[..n], &self.ys[..n]);
+        for ((c, &x), &y) in self.ring[..n].iter_mut().zip(xs).zip(ys) {
+            let (x, y) = (x as f64, y as f64);
+            let d2 = x * x + y * y;
+            // branch-free (& rather than &&) so that the loop vectorises
+            *c = ((d2 >= o_lo) & (d2 <= o_hi)) as u8 | ((((d2 >= i_lo) & (d2 <= i_hi)) as u8) << 1);
+        }
+        if self.u8_levels {
+            // counts by ring (0: neither, 1: outer, 2: inner) and level
+            let mut hist = [[0u32; 256]; 3];
+            // branch-free: every pixel is counted (ring 0 too) and written
+            // at its octant's end of the outer ring, which only an outer
+            // pixel extends
+            self.oct_u8.resize(OCTANTS * n, 0);
+            let mut len = [0usize; OCTANTS];
+            for ((&c, &vf), &o) in self.ring.iter().zip(&self.vs).zip(&self.oct) {
                 // SAFETY: vf is an 8-bit level, an integer in 0..=255, so
                 // representable as i32 (a plain truncating conversion)
                 let b = (unsafe { vf.to_int_unchecked::<i32>() } as usize) & 255;
-                hist[(c as usize - 1) & 1][b] += 1;
-                count[(c as usize - 1) & 1] += 1;
-                if c == 1 {
-                    self.ring_out_u8[o as usize % OCTANTS].push(b as u8);
+                hist[c as usize % 3][b] += 1;
+                let o = o as usize % OCTANTS;
+                // len[o] < n: it counts some of the n pixels
+                self.oct_u8[o * n + len[o] % n.max(1)] = b as u8;
+                len[o] += (c == 1) as usize;
+            }
+            let count = |h: &[u32; 256]| h.iter().map(|&c| c as usize).sum::<usize>();
+            let (bg, level) = (
+                rank_in(&hist[1], count(&hist[1]))?,
+                rank_in(&hist[2], count(&hist[2]))?,
+            );
+            let mut dev = [0.0; OCTANTS];
+            for (o, d) in dev.iter_mut().enumerate() {
+                if len[o] as f64 >= MIN_SIDE_PX {
+                    // the level of rank n/2, as median_of takes it
+                    let v = &mut self.oct_u8[o * n..o * n + len[o]];
+                    *d = *v.select_nth_unstable(len[o] / 2).1 as f64 - bg;
                 }
+            }
+            return Some((bg, level, dev));
+        }
+        for ((&c, &vf), &o) in self.ring.iter().zip(&self.vs).zip(&self.oct) {
+            if c == 0 {
                 continue;
             }
             let v = vf as f64;
@@ -252,25 +270,11 @@ impl Scratch {
                 self.all_in.push(v);
             }
         }
-        let (bg, level) = if u8_levels {
-            (rank_in(&hist[0], count[0])?, rank_in(&hist[1], count[1])?)
-        } else {
-            (median_of(&mut self.all_out)?, median_of(&mut self.all_in)?)
-        };
+        let (bg, level) = (median_of(&mut self.all_out)?, median_of(&mut self.all_in)?);
         let mut dev = [0.0; OCTANTS];
-        for (o, d) in dev.iter_mut().enumerate() {
-            if u8_levels {
-                let v = &mut self.ring_out_u8[o];
-                if v.len() as f64 >= MIN_SIDE_PX {
-                    // the level of rank n/2, as median_of takes it
-                    let m = v.len() / 2;
-                    *d = *v.select_nth_unstable(m).1 as f64 - bg;
-                }
-            } else {
-                let v = &mut self.ring_out[o];
-                if v.len() as f64 >= MIN_SIDE_PX {
-                    *d = median_of(v)? - bg;
-                }
+        for (d, v) in dev.iter_mut().zip(self.ring_out.iter_mut()) {
+            if v.len() as f64 >= MIN_SIDE_PX {
+                *d = median_of(v)? - bg;
             }
         }
         Some((bg, level, dev))
