@@ -227,7 +227,7 @@ impl Scratch {
         }
         if self.u8_levels {
             // counts by ring (0: neither, 1: outer, 2: inner) and level
-            let mut hist = [[0u32; 256]; 3];
+            let mut hist = [[0u32; 256]; 4];
             // branch-free: every pixel is counted (ring 0 too) and written
             // at its octant's end of the outer ring, which only an outer
             // pixel extends
@@ -237,10 +237,10 @@ impl Scratch {
                 // SAFETY: vf is an 8-bit level, an integer in 0..=255, so
                 // representable as i32 (a plain truncating conversion)
                 let b = (unsafe { vf.to_int_unchecked::<i32>() } as usize) & 255;
-                hist[c as usize % 3][b] += 1;
+                hist[c as usize & 3][b] += 1;
                 let o = o as usize % OCTANTS;
                 // len[o] < n: it counts some of the n pixels
-                self.oct_u8[o * n + len[o] % n.max(1)] = b as u8;
+                self.oct_u8[o * n + len[o]] = b as u8;
                 len[o] += (c == 1) as usize;
             }
             let count = |h: &[u32; 256]| h.iter().map(|&c| c as usize).sum::<usize>();
