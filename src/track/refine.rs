@@ -252,8 +252,10 @@ impl Scratch {
             for (o, d) in dev.iter_mut().enumerate() {
                 if len[o] as f64 >= MIN_SIDE_PX {
                     // the level of rank n/2, as median_of takes it
+                    // (a few dozen: sorting them is quicker than selection)
                     let v = &mut self.oct_u8[o * n..o * n + len[o]];
-                    *d = *v.select_nth_unstable(len[o] / 2).1 as f64 - bg;
+                    v.sort_unstable();
+                    *d = v[len[o] / 2] as f64 - bg;
                 }
             }
             return Some((bg, level, dev));
