@@ -1656,7 +1656,7 @@ pub(crate) const OCTANT_PRIOR_PX: f64 = 2.0;
 /// still matters: with two, recall fell from 0.9010 to 0.8989.
 pub(crate) const SCALE_ITERS: usize = 3;
 
-/// The disc fit stops (from its third iteration on) once a step of the
+/// The disc fit stops (from its second iteration on) once a step of the
 /// centre and radius is below this (px). It converges linearly, each step
 /// about a tenth of the one before (clean frames, medians: 0.047, 0.0061,
 /// 0.00075 px), so what is left after the last step is about 0.1 of it.
@@ -1939,7 +1939,7 @@ fn refine_disc_reference(
         if !(cx.is_finite() && cy.is_finite() && r > 0.5) {
             return None;
         }
-        if step < STOP_STEP_PX && iter >= 2 {
+        if step < STOP_STEP_PX && iter >= 1 {
             break;
         }
     }

@@ -1283,7 +1283,7 @@ fn refine_disc(
         if !(cx.is_finite() && cy.is_finite() && r > 0.5) {
             return None;
         }
-        if step < STOP_STEP_PX && iter >= 2 {
+        if step < STOP_STEP_PX && iter >= 1 {
             break;
         }
     }
