@@ -1487,7 +1487,7 @@ pub(crate) fn refine_all_reference(
             .map(|(_, o)| (o.x_px, o.y_px, o.r_px))
             .collect();
         let alone = all.is_empty();
-        let fit = refine_disc_reference(frame, d, &all, opts).or_else(|| {
+        let fit = refine_disc_reference(frame, d, &all, opts, None).or_else(|| {
             let strong: Vec<(f64, f64, f64)> = coarse
                 .iter()
                 .enumerate()
@@ -1497,11 +1497,11 @@ pub(crate) fn refine_all_reference(
                 .map(|(_, o)| (o.x_px, o.y_px, o.r_px))
                 .collect();
             (strong.len() < all.len())
-                .then(|| refine_disc_reference(frame, d, &strong, opts))
+                .then(|| refine_disc_reference(frame, d, &strong, opts, None))
                 .flatten()
         });
-        if let Some(f) = fit {
-            pass1.push((f, alone));
+        if let Some((f, levels)) = fit {
+            pass1.push((f, alone, levels));
         }
     }
     // dedup keeps the stronger of close pairs; remember who fitted unmasked
@@ -1510,9 +1510,9 @@ pub(crate) fn refine_all_reference(
         &dets,
         opts.min_distance_px.unwrap_or(0.75 * opts.radius_min_px),
     );
-    let pass1: Vec<(Detection, bool)> = kept.into_iter().map(|i| pass1[i]).collect();
+    let pass1: Vec<(Detection, bool, FitLevels)> = kept.into_iter().map(|i| pass1[i]).collect();
     let mut out = Vec::with_capacity(pass1.len());
-    for (i, (d, alone)) in pass1.iter().enumerate() {
+    for (i, (d, alone, levels)) in pass1.iter().enumerate() {
         let neigh: Vec<(f64, f64, f64)> = pass1
             .iter()
             .enumerate()
@@ -1524,8 +1524,9 @@ pub(crate) fn refine_all_reference(
             out.push(*d);
             continue;
         }
-        // a refit that fails keeps the pass-1 result
-        out.push(refine_disc_reference(frame, d, &neigh, opts).unwrap_or(*d));
+        // a refit (from the pass-1 fit's levels) that fails keeps the
+        // pass-1 result
+        out.push(refine_disc_reference(frame, d, &neigh, opts, Some(levels)).map_or(*d, |f| f.0));
     }
     out
 }
@@ -1627,6 +1628,19 @@ pub(crate) fn median_of(v: &mut [f64]) -> Option<f64> {
     let m = v.len() / 2;
     v.select_nth_unstable_by(m, |a, b| a.total_cmp(b));
     Some(v[m])
+}
+
+/// The edge width and levels a disc fit ended with: the second pass refits
+/// a disc (with its neighbours' refined masks) starting from them, so that
+/// it starts converged and mostly stops after two iterations.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct FitLevels {
+    /// Edge width (px).
+    pub wr: f64,
+    /// Disc level L, common background B and the octants' deviations b_o.
+    pub level: f64,
+    pub bg: f64,
+    pub dev: [f64; OCTANTS],
 }
 
 /// Sectors of the disc model: the background is fitted in each eighth of the
@@ -1783,7 +1797,8 @@ fn refine_disc_reference(
     d: &Detection,
     neigh: &[(f64, f64, f64)],
     opts: &HoughOptions,
-) -> Option<Detection> {
+    warm: Option<&FitLevels>,
+) -> Option<(Detection, FitLevels)> {
     const NP: usize = 6 + OCTANTS;
     let (mut cx, mut cy, mut r) = (d.x_px, d.y_px, d.r_px);
     let sign = if d.polarity == Polarity::Dark {
@@ -1809,9 +1824,17 @@ fn refine_disc_reference(
         oct.clear();
         oct.extend(px.iter().map(|p| octant(p.0 - cx, p.1 - cy)));
     };
+    // the first gathering is that of an edge width of 1 px, also on a refit
     regather(&mut px, &mut oct, cx, cy, r, wr);
-    // initial levels: medians outside and inside the rim
-    let (mut bg, mut level, mut dev) = start_levels_reference(&px, &oct, cx, cy, r)?;
+    // initial levels: medians outside and inside the rim, or those a refit
+    // starts from
+    let (mut bg, mut level, mut dev) = match warm {
+        Some(w) => {
+            wr = w.wr;
+            (w.bg, w.level, w.dev)
+        }
+        None => start_levels_reference(&px, &oct, cx, cy, r)?,
+    };
     if (level - bg) * sign <= 0.0 {
         return None;
     }
@@ -1958,13 +1981,14 @@ fn refine_disc_reference(
     ) {
         return None;
     }
-    Some(Detection {
+    let det = Detection {
         x_px: cx,
         y_px: cy,
         r_px: r,
         score: d.score,
         polarity: d.polarity,
-    })
+    };
+    Some((det, FitLevels { wr, level, bg, dev }))
 }
 
 /// The frame's level at the pixel nearest (x, y), or `None` outside the frame.
