@@ -56,10 +56,8 @@ struct Scratch {
     ring_out: [Vec<f64>; OCTANTS],
     all_out: Vec<f64>,
     all_in: Vec<f64>,
-    /// The neighbours whose masks reach the gathered square, and those
-    /// reaching the current row.
+    /// The neighbours whose masks reach the gathered square.
     neigh: Vec<(f64, f64, f64)>,
-    row_neigh: Vec<(f64, f64, f64)>,
     /// Octant-and-ring sort: each pixel's bucket, the start of each octant's
     /// segment, the end of each ring bin in the sorted order, and the sort's
     /// second buffers.
@@ -381,13 +379,58 @@ pub(crate) fn refine_all_timed(
     out
 }
 
+/// The first column `>= lo` of an interval of columns (the `c` with
+/// `test(c)`, bounded, holding `inner`), searched from the guess `g`: the
+/// interval's first column, or `lo` if that is smaller. A good guess costs
+/// two tests (one where the answer is `lo`).
+#[inline(always)]
+fn first_in(g: i64, inner: i64, lo: i64, test: impl Fn(i64) -> bool) -> i64 {
+    if inner <= lo {
+        return lo;
+    }
+    let mut g = g.clamp(lo, inner);
+    if test(g) {
+        while g > lo && test(g - 1) {
+            g -= 1;
+        }
+    } else {
+        // stops at `inner` at the latest
+        g += 1;
+        while !test(g) {
+            g += 1;
+        }
+    }
+    g
+}
+
+/// The last column `<= hi` of an interval of columns (the `c` with
+/// `test(c)`, bounded, holding `inner`), searched from the guess `g`: the
+/// interval's last column, or `hi` if that is larger (see [`first_in`]).
+#[inline(always)]
+fn last_in(g: i64, inner: i64, hi: i64, test: impl Fn(i64) -> bool) -> i64 {
+    if inner >= hi {
+        return hi;
+    }
+    let mut g = g.clamp(inner, hi);
+    if test(g) {
+        while g < hi && test(g + 1) {
+            g += 1;
+        }
+    } else {
+        g -= 1;
+        while !test(g) {
+            g -= 1;
+        }
+    }
+    g
+}
+
 /// The columns c of row `y` within `[c_lo, c_hi]` that the mask of the
 /// neighbour `(nx, ny, nr)` covers, `(c - nx)^2 + (y - ny)^2 < (nr + 1)^2`
 /// (the reference's test, the very same floating-point expression, so the
 /// decision is bit for bit the same): an interval, as the test is monotone in
-/// |c - nx|, found exactly from a square-root first guess; `None` if the mask
-/// misses the row. The ends are clipped to `[c_lo, c_hi]` (the loops stop
-/// there).
+/// |c - nx|, found exactly from square-root first guesses ([`first_in`],
+/// [`last_in`]); `None` if the mask misses the row's columns `[c_lo, c_hi]`.
 #[inline]
 fn mask_span(y: f64, (nx, ny, nr): (f64, f64, f64), c_lo: i64, c_hi: i64) -> Option<(i64, i64)> {
     let ey = (y - ny).powi(2);
@@ -406,30 +449,17 @@ fn mask_span(y: f64, (nx, ny, nr): (f64, f64, f64), c_lo: i64, c_hi: i64) -> Opt
         return None;
     };
     let s = (t - ey).max(0.0).sqrt();
-    let mut a = ((nx - s) as i64).min(cm);
-    while !inside(a) {
-        a += 1;
-    }
-    while a > c_lo && inside(a - 1) {
-        a -= 1;
-    }
-    let mut b = ((nx + s) as i64).max(cm);
-    while !inside(b) {
-        b -= 1;
-    }
-    while b < c_hi && inside(b + 1) {
-        b += 1;
-    }
-    let (a, b) = (a.max(c_lo), b.min(c_hi));
+    let a = first_in((nx - s) as i64 + 1, cm, c_lo, inside);
+    let b = last_in((nx + s) as i64, cm, c_hi, inside);
     (a <= b).then_some((a, b))
 }
 
 /// The octants along one row of the gathered square: the octant of
-/// `(c - cx, dy)` ([`octant`]) is `base + 2 (c < z) + (p <= c <= q)`, with
-/// `base` from the sign of dy, `z` the first column with `c - cx >= 0` and
-/// `[p, q]` the columns with `|dy| > |c - cx|` (empty: `p > q`), all found
-/// with `octant`'s own floating-point comparisons, and clipped to the
-/// columns `[c_lo, c_hi]` (the formula holds there).
+/// `(c - cx, dy)` ([`octant`]) is `base + 2 (c < z) + (p <= c <= q)` for the
+/// columns c of `[a, b]`, with `base` from the sign of dy, `z` the first
+/// column with `c - cx >= 0` and `[p, q]` the columns of `[a, b]` with
+/// `|dy| > |c - cx|` (empty: `p > q`), all found with `octant`'s own
+/// floating-point comparisons, and clipped to `[c_lo - 1, c_hi + 1]`.
 #[derive(Clone, Copy)]
 struct RowOctants {
     base: u8,
@@ -439,30 +469,31 @@ struct RowOctants {
 }
 
 impl RowOctants {
-    #[inline]
-    fn new(cx: f64, c0: i64, z: i64, dy: f64, c_lo: i64, c_hi: i64) -> Self {
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn new(
+        cx: f64,
+        c0: i64,
+        z: i64,
+        dy: f64,
+        a: i64,
+        b: i64,
+        c_lo: i64,
+        c_hi: i64,
+        guess: impl Fn(f64) -> i64,
+    ) -> Self {
         // `octant`: 4 (dy < 0) + 2 (dx < 0) + (|dy| > |dx|)
         let ady = dy.abs();
         let steep = |c: i64| ady > (c as f64 - cx).abs();
-        // |c - cx| is smallest at c0 (the integer nearest cx)
+        // the steep columns are an interval around c0 (the integer nearest
+        // cx, where |c - cx| is smallest), its ends near cx -+ |dy|
         let (p, q) = if steep(c0) {
-            let mut p = ((cx - ady) as i64).min(c0);
-            while !steep(p) {
-                p += 1;
-            }
-            while p > c_lo && steep(p - 1) {
-                p -= 1;
-            }
-            let mut q = ((cx + ady) as i64).max(c0);
-            while !steep(q) {
-                q -= 1;
-            }
-            while q < c_hi && steep(q + 1) {
-                q += 1;
-            }
-            (p, q)
+            (
+                first_in(guess(cx - ady) + 1, c0, a, steep),
+                last_in(guess(cx + ady), c0, b, steep),
+            )
         } else {
-            (c_hi + 1, c_hi)
+            (b + 1, b)
         };
         let clip = |c: i64| c.clamp(c_lo - 1, c_hi + 1) as i32;
         RowOctants {
@@ -473,101 +504,136 @@ impl RowOctants {
         }
     }
 
-    /// The octant of column `c` (in `[c_lo, c_hi]`).
+    /// The octant of column `c` (in `[a, b]`), as [`put_run`] computes it.
     #[inline(always)]
     fn at(self, c: i32) -> u8 {
-        // branch-free: `x >> 31` is -1 for x < 0, else 0
         let left = ((c - self.z) >> 31) & 2;
         let steep = 1 + (((c - self.p) | (self.q - c)) >> 31);
         (self.base as i32 + left + steep) as u8
     }
 }
 
-/// The octant bytes [`put_run`] stores at a time (and the spare room it needs).
-const OCT_SPILL: usize = 8;
+/// The spare room of the gathered vectors (reserved beforehand), filled run
+/// by run ([`put_run`]): `n` slots so far.
+struct Room<'a> {
+    xs: &'a mut [std::mem::MaybeUninit<f32>],
+    ys: &'a mut [std::mem::MaybeUninit<f32>],
+    vs: &'a mut [std::mem::MaybeUninit<f32>],
+    oct: &'a mut [std::mem::MaybeUninit<u8>],
+    n: usize,
+}
 
-/// Appends the pixels of columns `s0..=s1` of `row` (`s0 <= s1`, none
-/// masked) to the gathered ones (room for them reserved beforehand): x
-/// offsets from `cx`, as the reference's rows with neighbours have them,
+/// Appends the pixels of columns `s0..=s1` (`s0 <= s1`, none masked) of the
+/// row `dy` whose column `s0` is `pix[i0]` to the gathered ones: x offsets
+/// from `cx`, as the reference's rows with neighbours have them,
 /// `(c - cx) as f32` (`exact_x`), or, as its rows without,
-/// `(s0 - cx) as f32 + k` (k = c - s0, in f32).
+/// `(s0 - cx) as f32 + k` (k = c - s0, in f32). Written in whole groups of
+/// [`LANES`] (loops without remainders, which vectorise), up to
+/// `LANES - 1` slots past the run's end: the room must hold that many
+/// beyond all the pixels gathered.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn put_run<T: Copy + Into<f32>>(
-    row: &[T],
+    pix: &[T],
+    i0: usize,
     s0: i64,
     s1: i64,
     cx: f64,
     dy: f64,
     exact_x: bool,
     o: RowOctants,
-    xs: &mut Vec<f32>,
-    ys: &mut Vec<f32>,
-    vs: &mut Vec<f32>,
-    oct: &mut Vec<u8>,
+    room: &mut Room,
 ) {
-    debug_assert!([s0, s1]
-        .iter()
-        .all(|&c| o.at(c as i32) as usize == octant(c as f64 - cx, dy)));
+    debug_assert!((s0..=s1).all(|c| o.at(c as i32) as usize == octant(c as f64 - cx, dy)));
     let n = (s1 - s0 + 1) as usize;
-    let at = xs.len();
-    debug_assert!(ys.len() == at && vs.len() == at && oct.len() == at);
-    // written in place by plain loops over the spare room, which vectorise
-    // (`extend` from a mapped range does not, and `resize` would write
-    // everything twice); exclusive ranges: inclusive ones do not vectorise
-    let ks = 0..n as i32;
-    let d = &mut xs.spare_capacity_mut()[..n];
+    let m = n.div_ceil(LANES) * LANES;
+    let slots = room.n..room.n + m;
+    let d = &mut room.xs[slots.clone()];
     if exact_x {
         // s0 + k is exact in f64, so this is (c as f64 - cx) as f32
         let sf = s0 as f64;
-        for (x, k) in d.iter_mut().zip(ks) {
-            x.write(((sf + k as f64) - cx) as f32);
-        }
-    } else {
-        let x0 = (s0 as f64 - cx) as f32;
-        for (x, k) in d.iter_mut().zip(ks) {
-            x.write(x0 + k as f32);
-        }
-    }
-    ys.spare_capacity_mut()[..n].fill(std::mem::MaybeUninit::new(dy as f32));
-    let d = &mut vs.spare_capacity_mut()[..n];
-    for (v, &p) in d.iter_mut().zip(&row[s0 as usize..=s1 as usize]) {
-        v.write(p.into());
-    }
-    // the octant is constant between the row's boundaries (in order; p <= q + 1):
-    // each segment filled by 8-byte stores, the last one reaching up to 7
-    // slots past its end (spare room, or the next segment's, written next)
-    let d = &mut oct.spare_capacity_mut()[..n + OCT_SPILL];
-    let (p, q1, z) = (o.p, o.q + 1, o.z);
-    let bs = if z <= p {
-        [z, p, q1]
-    } else if z <= q1 {
-        [p, z, q1]
-    } else {
-        [p, q1, z]
-    };
-    let (mut c, end, mut i) = (s0 as i32, s1 as i32 + 1, 0);
-    for b in bs.into_iter().chain([end]) {
-        let e = b.clamp(c, end);
-        if e > c {
-            let m = (e - c) as usize;
-            let pat = [std::mem::MaybeUninit::new(o.at(c)); OCT_SPILL];
-            let mut j = i;
-            while j < i + m {
-                d[j..j + OCT_SPILL].copy_from_slice(&pat);
-                j += OCT_SPILL;
+        for (j, ch) in d.chunks_exact_mut(LANES).enumerate() {
+            let cf = sf + (j * LANES) as f64;
+            for (l, x) in ch.iter_mut().enumerate() {
+                x.write(((cf + l as f64) - cx) as f32);
             }
-            (i, c) = (i + m, e);
+        }
+    } else {
+        // k as f32 is exact (k < 2^24), so is the sum of its parts
+        let x0 = (s0 as f64 - cx) as f32;
+        for (j, ch) in d.chunks_exact_mut(LANES).enumerate() {
+            let kf = (j * LANES) as f32;
+            for (l, x) in ch.iter_mut().enumerate() {
+                x.write(x0 + (kf + l as f32));
+            }
         }
     }
-    debug_assert_eq!(i, n);
-    // SAFETY: the n slots after each vector's length were all written above
-    unsafe {
-        xs.set_len(at + n);
-        ys.set_len(at + n);
-        vs.set_len(at + n);
-        oct.set_len(at + n);
+    let yf = std::mem::MaybeUninit::new(dy as f32);
+    for ch in room.ys[slots.clone()].chunks_exact_mut(LANES) {
+        ch.fill(yf);
     }
+    let d = &mut room.vs[slots.clone()];
+    if let Some(src) = pix.get(i0..i0 + m) {
+        // the levels past the run (of the next columns or rows) are spare;
+        // one flat loop (the vectoriser's remainder is never run, m being a
+        // multiple of its step)
+        for (v, &p) in d.iter_mut().zip(src) {
+            v.write(p.into());
+        }
+    } else {
+        // the frame's last pixels
+        for (v, &p) in d.iter_mut().zip(&pix[i0..i0 + n]) {
+            v.write(p.into());
+        }
+    }
+    // the octants (RowOctants::at) by column k = c - s0, in 16-bit lanes
+    // (8 to a 128-bit register); a run of 2^15 columns (hi > 16000 px) one
+    // column at a time
+    let d = &mut room.oct[slots];
+    if m < i16::MAX as usize {
+        let s = s0 as i32;
+        let lane = |t: i32| (t - s).clamp(-1, i16::MAX as i32) as i16;
+        let (kz, kp, kq) = (lane(o.z), lane(o.p), lane(o.q));
+        #[cfg(target_arch = "x86_64")]
+        {
+            use std::arch::x86_64::{
+                __m128i, _mm_add_epi16, _mm_and_si128, _mm_andnot_si128, _mm_cmpgt_epi16,
+                _mm_cmplt_epi16, _mm_or_si128, _mm_packus_epi16, _mm_set1_epi16, _mm_setr_epi16,
+                _mm_storel_epi64,
+            };
+            // SAFETY: SSE2 is part of x86_64, and the 8 bytes stored each
+            // time are those of the group `ch`
+            unsafe {
+                let iota = _mm_setr_epi16(0, 1, 2, 3, 4, 5, 6, 7);
+                let (vz, vp, vq) = (_mm_set1_epi16(kz), _mm_set1_epi16(kp), _mm_set1_epi16(kq));
+                let (one, two) = (_mm_set1_epi16(1), _mm_set1_epi16(2));
+                let base = _mm_set1_epi16(o.base as i16);
+                for (j, ch) in d.chunks_exact_mut(LANES).enumerate() {
+                    let k = _mm_add_epi16(iota, _mm_set1_epi16((j * LANES) as i16));
+                    let left = _mm_and_si128(_mm_cmplt_epi16(k, vz), two);
+                    let out = _mm_or_si128(_mm_cmplt_epi16(k, vp), _mm_cmpgt_epi16(k, vq));
+                    let v = _mm_add_epi16(_mm_add_epi16(base, left), _mm_andnot_si128(out, one));
+                    let v = _mm_packus_epi16(v, v);
+                    _mm_storel_epi64(ch.as_mut_ptr().cast::<__m128i>(), v);
+                }
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        for (j, ch) in d.chunks_exact_mut(LANES).enumerate() {
+            let k0 = (j * LANES) as i16;
+            for (l, v) in ch.iter_mut().enumerate() {
+                let k = k0 + l as i16;
+                let left = 2 * (k < kz) as u8;
+                let steep = (kp <= k && k <= kq) as u8;
+                v.write(o.base + left + steep);
+            }
+        }
+    } else {
+        for (v, c) in d.iter_mut().zip(s0 as i32..) {
+            v.write(o.at(c));
+        }
+    }
+    room.n += n;
 }
 
 /// The reference's `gather`: unmasked pixels with `lo <= rho <= hi` from
@@ -591,7 +657,9 @@ fn gather(
 /// [`gather`] for one pixel type. Each row's pixels are the columns of at
 /// most two spans (the annulus), less the intervals its neighbours' masks
 /// cover there ([`mask_span`]); the remaining runs are copied whole, their
-/// octants from the row's boundaries ([`RowOctants`]).
+/// octants from the row's boundaries ([`RowOctants`]). Every end and
+/// boundary is found exactly, with the reference's own comparisons, from a
+/// square-root first guess that is nearly always right (two tests an end).
 #[allow(clippy::too_many_arguments)]
 #[inline]
 fn gather_typed<T: Copy + Into<f32>>(
@@ -608,6 +676,16 @@ fn gather_typed<T: Copy + Into<f32>>(
     sc.ys.clear();
     sc.vs.clear();
     sc.oct.clear();
+    // beyond these the square misses any frame (or the reference would test
+    // 2^80 pixels); NaN gathers nothing, as in the reference. Within them the
+    // first guesses below are in range for an unchecked conversion
+    const BIG: f64 = (1u64 << 40) as f64;
+    if !(cx.abs() < BIG && cy.abs() < BIG && hi.abs() < BIG && !lo.is_nan()) {
+        return;
+    }
+    // a first guess: x rounded toward zero (x in range, see above)
+    // SAFETY: |x| < 2^42, so x is finite and x as i64 is exact
+    let guess = |x: f64| unsafe { x.to_int_unchecked::<i64>() };
     let (w, h) = (frame.width as i64, frame.height as i64);
     let k = hi.ceil() as i64 + 1;
     let (c0, r0) = (cx.round() as i64, cy.round() as i64);
@@ -626,12 +704,12 @@ fn gather_typed<T: Copy + Into<f32>>(
     }
     let (cmin, cmax) = ((c0 - k).max(0), (c0 + k).min(w - 1));
     let (rmin, rmax) = ((r0 - k).max(0), (r0 + k).min(h - 1));
-    // room for every pixel of the square
-    let room = ((cmax - cmin + 1).max(0) * (rmax - rmin + 1).max(0)) as usize;
+    // room for every pixel of the square, and for put_run's groups
+    let room = ((cmax - cmin + 1).max(0) * (rmax - rmin + 1).max(0)) as usize + LANES;
     sc.xs.reserve(room);
     sc.ys.reserve(room);
     sc.vs.reserve(room);
-    sc.oct.reserve(room + OCT_SPILL);
+    sc.oct.reserve(room);
     // the first column with c - cx >= 0 (octant's dx < 0 test): c0 or c0 + 1
     let z = c0 + (c0 as f64 - cx < 0.0) as i64;
     let Scratch {
@@ -640,96 +718,80 @@ fn gather_typed<T: Copy + Into<f32>>(
         vs,
         oct,
         neigh,
-        row_neigh,
         row_masks,
         ..
     } = sc;
+    let mut room = Room {
+        xs: xs.spare_capacity_mut(),
+        ys: ys.spare_capacity_mut(),
+        vs: vs.spare_capacity_mut(),
+        oct: oct.spare_capacity_mut(),
+        n: 0,
+    };
     // the integer column nearest cx has the smallest d2 of each row
     let cm = c0;
     for rr in rmin..=rmax {
         let dy = rr as f64 - cy;
         // the reference's test, d2 = dx^2 + dy^2 with lo2 <= d2 <= hi2, is
         // monotone in |dx|: the row's pixels are the columns of [a, b] less
-        // the hole (ha, hb), found exactly from a square-root first guess
+        // the hole [ha, hb] (of the columns with d2 < lo2)
         let d2 = |c: i64| {
             let dx = c as f64 - cx;
             dx * dx + dy * dy
         };
-        if d2(cm) > hi2 {
+        let dm = d2(cm);
+        if dm > hi2 {
             continue;
         }
+        // first guesses: the first column past cx - s, the last up to cx + s
+        // (rounding toward zero is floor for the positive columns)
         let s = (hi2 - dy * dy).max(0.0).sqrt();
-        // the guesses need not be rounded the right way (a truncating cast
-        // is cheaper than ceil/floor, which are library calls here): the
-        // loops move each end to the exact column
-        let mut a = ((cx - s) as i64).min(cm);
-        while d2(a) > hi2 {
-            a += 1;
-        }
-        while d2(a - 1) <= hi2 {
-            a -= 1;
-        }
-        let mut b = ((cx + s) as i64).max(cm);
-        while d2(b) > hi2 {
-            b -= 1;
-        }
-        while d2(b + 1) <= hi2 {
-            b += 1;
-        }
-        let (a, b) = (a.max(cmin), b.min(cmax));
+        let inside = |c: i64| d2(c) <= hi2;
+        let a = first_in(guess(cx - s) + 1, cm, cmin, inside);
+        let b = last_in(guess(cx + s), cm, cmax, inside);
         if a > b {
             continue;
         }
-        // the hole: columns with d2 < lo2, an interval around cm or empty
-        let (ha, hb) = if d2(cm) < lo2 {
+        // the hole within [a, b]: an interval around cm, or empty
+        let (ha, hb) = if dm < lo2 {
             let t = (lo2 - dy * dy).max(0.0).sqrt();
-            let mut ha = ((cx - t) as i64).min(cm);
-            while d2(ha) >= lo2 {
-                ha += 1;
-            }
-            while d2(ha - 1) < lo2 {
-                ha -= 1;
-            }
-            let mut hb = ((cx + t) as i64).max(cm);
-            while d2(hb) >= lo2 {
-                hb -= 1;
-            }
-            while d2(hb + 1) < lo2 {
-                hb += 1;
-            }
-            (ha, hb)
+            let hole = |c: i64| d2(c) < lo2;
+            (
+                first_in(guess(cx - t) + 1, cm, a, hole),
+                last_in(guess(cx + t), cm, b, hole),
+            )
         } else {
             (1, 0)
         };
-        // neighbours whose mask reaches this row
-        row_neigh.clear();
-        row_neigh.extend(
-            neigh
-                .iter()
-                .filter(|&&(_, ny, nr)| (rr as f64 - ny).abs() < nr + 1.0),
-        );
-        let row = &pix[rr as usize * w as usize..(rr as usize + 1) * w as usize];
         let spans = if ha <= hb {
-            [(a, b.min(ha - 1)), (a.max(hb + 1), b)]
+            [(a, ha - 1), (hb + 1, b)]
         } else {
             [(a, b), (1, 0)]
         };
-        let o = RowOctants::new(cx, c0, z, dy, cmin, cmax);
-        if row_neigh.is_empty() {
+        let o = RowOctants::new(cx, c0, z, dy, a, b, cmin, cmax, guess);
+        let i0 = rr as usize * w as usize;
+        // the masks' column intervals on this row, if any neighbour reaches it
+        let y = rr as f64;
+        let mut near = false;
+        if !neigh.is_empty() {
+            row_masks.clear();
+            for &n in neigh.iter() {
+                if (y - n.1).abs() < n.2 + 1.0 {
+                    near = true;
+                    row_masks.extend(mask_span(y, n, a, b));
+                }
+            }
+        }
+        if !near {
             for (s0, s1) in spans {
                 if s0 <= s1 {
-                    put_run(row, s0, s1, cx, dy, false, o, xs, ys, vs, oct);
+                    let i = i0 + s0 as usize;
+                    put_run(pix, i, s0, s1, cx, dy, false, o, &mut room);
                 }
             }
             continue;
         }
-        // the masks' column intervals on this row, by their first column
-        row_masks.clear();
-        row_masks.extend(
-            row_neigh
-                .iter()
-                .filter_map(|&n| mask_span(rr as f64, n, cmin, cmax)),
-        );
+        // by their first column
         row_masks.sort_unstable();
         for (s0, s1) in spans {
             if s0 > s1 {
@@ -745,14 +807,23 @@ fn gather_typed<T: Copy + Into<f32>>(
                     continue;
                 }
                 if ma > c {
-                    put_run(row, c, ma - 1, cx, dy, true, o, xs, ys, vs, oct);
+                    let i = i0 + c as usize;
+                    put_run(pix, i, c, ma - 1, cx, dy, true, o, &mut room);
                 }
                 c = mb + 1;
             }
             if c <= s1 {
-                put_run(row, c, s1, cx, dy, true, o, xs, ys, vs, oct);
+                put_run(pix, i0 + c as usize, c, s1, cx, dy, true, o, &mut room);
             }
         }
+    }
+    let n = room.n;
+    // SAFETY: put_run wrote the first n slots of each vector's spare room
+    unsafe {
+        xs.set_len(n);
+        ys.set_len(n);
+        vs.set_len(n);
+        oct.set_len(n);
     }
 }
 
@@ -1390,6 +1461,8 @@ mod tests {
         // cases where the masks removed pixels; pixels on a mask's edge, at
         // dx = 0, at |dx| = |dy|; cases with a hole
         let (mut masked_cases, mut edge_ties, mut dx0, mut diag, mut holes) = (0, 0, 0, 0, 0);
+        // pixels on rows a mask reaches
+        let mut exact_rows = 0;
         for bits in [8u8, 16] {
             let top = if bits == 8 { 255.0 } else { 65535.0 };
             let levels: Vec<f64> = (0..w * h).map(|_| rng.random_range(0.0..top)).collect();
@@ -1428,9 +1501,25 @@ mod tests {
                 assert_eq!(sc.ys.len(), refp.len(), "{case}");
                 assert_eq!(sc.vs.len(), refp.len(), "{case}");
                 assert_eq!(sc.oct.len(), refp.len(), "{case}");
+                // the first column of the current run of pixels
+                let mut s0 = f64::NAN;
                 for (k, p) in refp.iter().enumerate() {
                     let (dx, dy) = (p.0 - cx, p.1 - cy);
                     assert!((sc.xs[k] as f64 - dx).abs() < 1e-4, "{case}: {k}");
+                    // and bit for bit: (c - cx) as f32 on the rows that a
+                    // mask of the neighbours kept reaches, else, run by run,
+                    // (s0 - cx) as f32 + (c - s0)
+                    if k == 0 || refp[k - 1].1 != p.1 || refp[k - 1].0 != p.0 - 1.0 {
+                        s0 = p.0;
+                    }
+                    let near = sc.neigh.iter().any(|n| (p.1 - n.1).abs() < n.2 + 1.0);
+                    let x = if near {
+                        dx as f32
+                    } else {
+                        (s0 - cx) as f32 + (p.0 - s0) as f32
+                    };
+                    assert_eq!(sc.xs[k].to_bits(), x.to_bits(), "{case}: {k}");
+                    exact_rows += near as usize;
                     assert_eq!(sc.ys[k], dy as f32, "{case}: {k}");
                     assert_eq!(sc.vs[k] as f64, p.2, "{case}: {k}");
                     assert_eq!(sc.oct[k] as usize, octant(dx, dy), "{case}: {k}");
@@ -1463,6 +1552,7 @@ mod tests {
         assert!(edge_ties > 1000, "{edge_ties}");
         assert!(dx0 > 1000, "{dx0}");
         assert!(diag > 1000, "{diag}");
+        assert!(exact_rows > 100_000, "{exact_rows}");
     }
 
     /// The starting levels of 8-bit frames, from histograms, equal those by
