@@ -586,52 +586,44 @@ fn put_run<T: Copy + Into<f32>>(
             v.write(p.into());
         }
     }
-    // the octants (RowOctants::at) by column k = c - s0, in 16-bit lanes
-    // (8 to a 128-bit register); a run of 2^15 columns (hi > 16000 px) one
-    // column at a time
+    // the octants (RowOctants::at), by columns in 32-bit lanes (two 128-bit
+    // registers to a group)
     let d = &mut room.oct[slots];
-    if m < i16::MAX as usize {
-        let s = s0 as i32;
-        let lane = |t: i32| (t - s).clamp(-1, i16::MAX as i32) as i16;
-        let (kz, kp, kq) = (lane(o.z), lane(o.p), lane(o.q));
-        #[cfg(target_arch = "x86_64")]
-        {
-            use std::arch::x86_64::{
-                __m128i, _mm_add_epi16, _mm_and_si128, _mm_andnot_si128, _mm_cmpgt_epi16,
-                _mm_cmplt_epi16, _mm_or_si128, _mm_packus_epi16, _mm_set1_epi16, _mm_setr_epi16,
-                _mm_storel_epi64,
-            };
-            // SAFETY: SSE2 is part of x86_64, and the 8 bytes stored each
-            // time are those of the group `ch`
-            unsafe {
-                let iota = _mm_setr_epi16(0, 1, 2, 3, 4, 5, 6, 7);
-                let (vz, vp, vq) = (_mm_set1_epi16(kz), _mm_set1_epi16(kp), _mm_set1_epi16(kq));
-                let (one, two) = (_mm_set1_epi16(1), _mm_set1_epi16(2));
-                let base = _mm_set1_epi16(o.base as i16);
-                for (j, ch) in d.chunks_exact_mut(LANES).enumerate() {
-                    let k = _mm_add_epi16(iota, _mm_set1_epi16((j * LANES) as i16));
-                    let left = _mm_and_si128(_mm_cmplt_epi16(k, vz), two);
-                    let out = _mm_or_si128(_mm_cmplt_epi16(k, vp), _mm_cmpgt_epi16(k, vq));
-                    let v = _mm_add_epi16(_mm_add_epi16(base, left), _mm_andnot_si128(out, one));
-                    let v = _mm_packus_epi16(v, v);
-                    _mm_storel_epi64(ch.as_mut_ptr().cast::<__m128i>(), v);
-                }
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{
+            __m128i, _mm_add_epi32, _mm_and_si128, _mm_andnot_si128, _mm_cmpgt_epi32,
+            _mm_cmplt_epi32, _mm_or_si128, _mm_packs_epi32, _mm_packus_epi16, _mm_set1_epi32,
+            _mm_setr_epi32, _mm_storel_epi64,
+        };
+        // SAFETY: SSE2 is part of x86_64, and the 8 bytes stored each time
+        // are those of the group `ch`
+        unsafe {
+            let (lo4, hi4) = (_mm_setr_epi32(0, 1, 2, 3), _mm_setr_epi32(4, 5, 6, 7));
+            let (vz, vp, vq) = (
+                _mm_set1_epi32(o.z),
+                _mm_set1_epi32(o.p),
+                _mm_set1_epi32(o.q),
+            );
+            let (one, two) = (_mm_set1_epi32(1), _mm_set1_epi32(2));
+            let base = _mm_set1_epi32(o.base as i32);
+            for (j, ch) in d.chunks_exact_mut(LANES).enumerate() {
+                let c = _mm_set1_epi32(s0 as i32 + (j * LANES) as i32);
+                let (k0, k1) = (_mm_add_epi32(c, lo4), _mm_add_epi32(c, hi4));
+                let l0 = _mm_and_si128(_mm_cmplt_epi32(k0, vz), two);
+                let l1 = _mm_and_si128(_mm_cmplt_epi32(k1, vz), two);
+                let f0 = _mm_or_si128(_mm_cmplt_epi32(k0, vp), _mm_cmpgt_epi32(k0, vq));
+                let f1 = _mm_or_si128(_mm_cmplt_epi32(k1, vp), _mm_cmpgt_epi32(k1, vq));
+                let v0 = _mm_add_epi32(_mm_add_epi32(base, l0), _mm_andnot_si128(f0, one));
+                let v1 = _mm_add_epi32(_mm_add_epi32(base, l1), _mm_andnot_si128(f1, one));
+                let v = _mm_packs_epi32(v0, v1);
+                _mm_storel_epi64(ch.as_mut_ptr().cast::<__m128i>(), _mm_packus_epi16(v, v));
             }
         }
-        #[cfg(not(target_arch = "x86_64"))]
-        for (j, ch) in d.chunks_exact_mut(LANES).enumerate() {
-            let k0 = (j * LANES) as i16;
-            for (l, v) in ch.iter_mut().enumerate() {
-                let k = k0 + l as i16;
-                let left = 2 * (k < kz) as u8;
-                let steep = (kp <= k && k <= kq) as u8;
-                v.write(o.base + left + steep);
-            }
-        }
-    } else {
-        for (v, c) in d.iter_mut().zip(s0 as i32..) {
-            v.write(o.at(c));
-        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    for (v, c) in d.iter_mut().zip(s0 as i32..) {
+        v.write(o.at(c));
     }
     room.n += n;
 }
