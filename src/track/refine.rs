@@ -1781,7 +1781,10 @@ mod tests {
             // neighbour's order in depth, a last step just at the stopping
             // size) one way or the other: at most 1 % of the discs (one in a
             // case of fewer than 100), moved by less than 0.02 px
-            assert!(apart <= (slow.len() / 100).max(1), "case {k}: {apart} apart");
+            assert!(
+                apart <= (slow.len() / 100).max(1),
+                "case {k}: {apart} apart"
+            );
             assert!(worst.0 < 0.02 && worst.1 < 0.02, "case {k}: {worst:?}");
             checked += fast.len();
         }
