@@ -1710,30 +1710,43 @@ impl OctantSums {
     }
 }
 
-/// Whether a finished fit of the coarse circle `d` is a disc: at least
-/// [`MIN_OCTANTS`] active octants stand out ([`OctantSums::stands_out`];
-/// `contrast`: each octant's model contrast, of the disc's sign `sign`), the
-/// centre (cx, cy) moved by at most half a radius, the radius `r` lies in
-/// the range (1 px of slack), and the edge width `wr` has not grown to its
-/// bound, half the radius (a diffuse glow, a halo or shading, not a rim).
+/// The end of a fit of the coarse circle `d` (the reference's and the fast
+/// one): the fitted disc and its levels, if it is a disc. A disc must stand
+/// out from the residual noise of its own fit (a ghost in an empty gap fits
+/// with zero contrast) over enough of its rim: at least [`MIN_OCTANTS`]
+/// active octants stand out ([`OctantSums::stands_out`]; each octant's model
+/// contrast L - B - b_o has the disc's sign `sign`). And the centre (cx, cy)
+/// moved by at most half a radius, the radius `r` lies in the range (1 px
+/// of slack), and the edge width `wr` has not grown to its bound, half the
+/// radius (a diffuse glow, a halo or shading, not a rim).
 #[allow(clippy::too_many_arguments)]
-pub(crate) fn fit_is_disc(
+pub(crate) fn accept_fit(
     d: &Detection,
     opts: &HoughOptions,
     (cx, cy, r, wr): (f64, f64, f64, f64),
     scale: f64,
     sign: f64,
-    contrast: &[f64; OCTANTS],
+    (level, bg, dev): (f64, f64, [f64; OCTANTS]),
     active: &[bool; OCTANTS],
     sums: &[OctantSums; OCTANTS],
-) -> bool {
+) -> Option<(Detection, FitLevels)> {
     let strong = (0..OCTANTS)
-        .filter(|&o| active[o] && sums[o].stands_out(contrast[o], sign, scale))
+        .filter(|&o| active[o] && sums[o].stands_out((level - bg - dev[o]) * sign, sign, scale))
         .count();
     let moved = ((cx - d.x_px).powi(2) + (cy - d.y_px).powi(2)).sqrt();
     let in_range = r >= opts.radius_min_px - 1.0 && r <= opts.radius_max_px + 1.0;
     let diffuse = wr >= 0.999 * (0.5 * r).max(0.3);
-    strong >= MIN_OCTANTS && moved <= 0.5 * d.r_px && in_range && !diffuse
+    if strong < MIN_OCTANTS || moved > 0.5 * d.r_px || !in_range || diffuse {
+        return None;
+    }
+    let det = Detection {
+        x_px: cx,
+        y_px: cy,
+        r_px: r,
+        score: d.score,
+        polarity: d.polarity,
+    };
+    Some((det, FitLevels { wr, level, bg, dev }))
 }
 
 /// The octant of the offset (dx, dy): 45-degree sectors told apart by the
@@ -1966,29 +1979,16 @@ fn refine_disc_reference(
             break;
         }
     }
-    // a disc must stand out from the residual noise of its own fit (a ghost
-    // in an empty gap fits with zero contrast) over enough of its rim
-    let contrast = dev.map(|v| contrast(level, bg, v));
-    if !fit_is_disc(
+    accept_fit(
         d,
         opts,
         (cx, cy, r, wr),
         scale,
         sign,
-        &contrast,
+        (level, bg, dev),
         &active,
         &sums,
-    ) {
-        return None;
-    }
-    let det = Detection {
-        x_px: cx,
-        y_px: cy,
-        r_px: r,
-        score: d.score,
-        polarity: d.polarity,
-    };
-    Some((det, FitLevels { wr, level, bg, dev }))
+    )
 }
 
 /// The frame's level at the pixel nearest (x, y), or `None` outside the frame.

@@ -29,7 +29,7 @@
 
 use super::hough::CellMap;
 use super::hough::{
-    dist2, fit_is_disc, has_avx2, median_of, octant, rank_value, Detection, FitLevels, FrontCache,
+    accept_fit, dist2, has_avx2, median_of, octant, rank_value, Detection, FitLevels, FrontCache,
     HoughOptions, OctantSums, StageClock, MIN_OCTANTS, MIN_SIDE_PX, OCTANTS, OCTANT_PRIOR_PX,
     SCALE_ITERS, STOP_STEP_PX,
 };
@@ -1359,29 +1359,17 @@ fn refine_disc(
             break;
         }
     }
-    // a disc must stand out from the residual noise of its own fit over
-    // enough of its rim (the reference's test)
-    let contrast = dev.map(|v| contrast(level, bg, v));
-    if !fit_is_disc(
+    // (the reference's test)
+    accept_fit(
         d,
         opts,
         (cx, cy, r, wr),
         scale,
         sign,
-        &contrast,
+        (level, bg, dev),
         &active,
         &osums,
-    ) {
-        return None;
-    }
-    let det = Detection {
-        x_px: cx,
-        y_px: cy,
-        r_px: r,
-        score: d.score,
-        polarity: d.polarity,
-    };
-    Some((det, FitLevels { wr, level, bg, dev }))
+    )
 }
 
 #[cfg(test)]
