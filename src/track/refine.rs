@@ -54,8 +54,10 @@ struct Scratch {
     /// The levels of each octant's outer ring, and of the whole outer and
     /// inner rings (for the starting levels).
     ring_out: [Vec<f64>; OCTANTS],
-    /// The same for 8-bit levels, octant o's from o n (n pixels gathered).
+    /// The same for 8-bit levels, one octant's at a time.
     oct_u8: Vec<u8>,
+    /// The ring of each pixel of one octant's span (of the starting levels).
+    ring: Vec<u8>,
     all_out: Vec<f64>,
     all_in: Vec<f64>,
     /// The neighbours whose masks reach the gathered square.
@@ -72,8 +74,6 @@ struct Scratch {
     /// Whether the levels are those of an 8-bit frame (integers 0..=255):
     /// the starting levels' medians are then taken from histograms.
     u8_levels: bool,
-    /// Each gathered pixel's ring for the starting levels.
-    ring: Vec<u8>,
     /// The column intervals the neighbours' masks cover on the current row
     /// (of [`gather`]).
     row_masks: Vec<(i64, i64)>,
@@ -200,74 +200,86 @@ impl Scratch {
     }
 
     /// The starting levels (B, L, b_o), from the pixels just gathered
-    /// around the disc's start (unsorted): the reference's
-    /// `start_levels_reference` in `hough.rs`.
+    /// around the disc's start and sorted by [`Self::sort_by_ring`] with the
+    /// same `r`: the reference's `start_levels_reference` in `hough.rs`. Only
+    /// the ring-distance bins that can hold ring pixels are visited (those of
+    /// 1.25 <= t < 4.75 px, a margin of a bin around the rings covering the
+    /// bins' f32 rounding), each pixel tested exactly as the reference does.
     fn start_levels(&mut self, r: f64) -> Option<(f64, f64, [f64; OCTANTS])> {
         let (o_lo, o_hi) = ((r + 1.5).powi(2), (r + 3.0).powi(2));
         let (i_lo, i_hi) = ((r - 4.5).max(0.0).powi(2), (r - 1.5).max(0.0).powi(2));
-        for v in self.ring_out.iter_mut() {
-            v.clear();
-        }
-        self.all_out.clear();
-        self.all_in.clear();
-        // 8-bit levels: the whole rings' medians from histograms (the same
-        // values: the level of rank n/2), the octants' few from selection.
-        // Each pixel's ring: 1 outer, 2 inner, 0 neither (the rings are
-        // disjoint), a loop that vectorises
-        let n = self.xs.len();
-        self.ring.resize(n, 0);
-        let (xs, ys) = (&self.xs[..n], &self.ys[..n]);
-        for ((c, &x), &y) in self.ring[..n].iter_mut().zip(xs).zip(ys) {
+        // the bins of t in [1.25, 4.75): the rings are 1.5 <= t <= 3 outside
+        // and 1.5 <= t <= 4.5 inside
+        let (b_lo, b_hi) = ((1.25 / RING_BIN_PX) as usize, (4.75 / RING_BIN_PX) as usize);
+        let span = |o: usize| self.ring_end[o][b_lo - 1]..self.ring_end[o][b_hi - 1];
+        // each pixel's ring: 1 outer, 2 inner, 0 neither (the rings are disjoint)
+        let class = |x: f32, y: f32| {
             let (x, y) = (x as f64, y as f64);
             let d2 = x * x + y * y;
-            // branch-free (& rather than &&) so that the loop vectorises
-            *c = ((d2 >= o_lo) & (d2 <= o_hi)) as u8 | ((((d2 >= i_lo) & (d2 <= i_hi)) as u8) << 1);
-        }
+            // branch-free (& rather than &&)
+            ((d2 >= o_lo) & (d2 <= o_hi)) as u8 | ((((d2 >= i_lo) & (d2 <= i_hi)) as u8) << 1)
+        };
         if self.u8_levels {
-            // counts by ring (0: neither, 1: outer, 2: inner) and level
+            // 8-bit levels: the whole rings' medians from histograms (the
+            // same values: the level of rank n/2), the octants' few from
+            // selection. Counts by ring (0: neither, 1: outer, 2: inner) and
+            // level, branch-free: every visited pixel is counted (ring 0 too)
+            // and written at the end of its octant's outer ring, which only
+            // an outer pixel extends
             let mut hist = [[0u32; 256]; 4];
-            // branch-free: every pixel is counted (ring 0 too) and written
-            // at its octant's end of the outer ring, which only an outer
-            // pixel extends
-            self.oct_u8.resize(OCTANTS * n, 0);
-            let mut len = [0usize; OCTANTS];
-            for ((&c, &vf), &o) in self.ring.iter().zip(&self.vs).zip(&self.oct) {
-                // SAFETY: vf is an 8-bit level, an integer in 0..=255, so
-                // representable as i32 (a plain truncating conversion)
-                let b = (unsafe { vf.to_int_unchecked::<i32>() } as usize) & 255;
-                hist[c as usize & 3][b] += 1;
-                let o = o as usize % OCTANTS;
-                // len[o] < n: it counts some of the n pixels
-                self.oct_u8[o * n + len[o]] = b as u8;
-                len[o] += (c == 1) as usize;
+            // each octant's outer-ring median, where it has enough pixels
+            let mut side = [None; OCTANTS];
+            for o in 0..OCTANTS {
+                let s = span(o);
+                let n = s.len();
+                // the rings, then the counts (two loops: the first vectorises)
+                self.ring.resize(n, 0);
+                self.oct_u8.resize(n.max(self.oct_u8.len()), 0);
+                let (xs, ys, vs) = (&self.xs[s.clone()], &self.ys[s.clone()], &self.vs[s]);
+                for ((c, &x), &y) in self.ring.iter_mut().zip(xs).zip(ys) {
+                    *c = class(x, y);
+                }
+                let mut len = 0usize;
+                let out = &mut self.oct_u8[..n];
+                for (&c, &vf) in self.ring.iter().zip(vs) {
+                    // SAFETY: vf is an 8-bit level, an integer in 0..=255, so
+                    // representable as i32 (a plain truncating conversion)
+                    let b = (unsafe { vf.to_int_unchecked::<i32>() } as usize) & 255;
+                    hist[c as usize & 3][b] += 1;
+                    // len < n: it counts some of the n pixels
+                    out[len] = b as u8;
+                    len += (c == 1) as usize;
+                }
+                if len as f64 >= MIN_SIDE_PX {
+                    // the level of rank n/2, as median_of takes it
+                    // (a few dozen: sorting them is quicker than selection)
+                    let v = &mut self.oct_u8[..len];
+                    v.sort_unstable();
+                    side[o] = Some(v[len / 2] as f64);
+                }
             }
             let count = |h: &[u32; 256]| h.iter().map(|&c| c as usize).sum::<usize>();
             let (bg, level) = (
                 rank_in(&hist[1], count(&hist[1]))?,
                 rank_in(&hist[2], count(&hist[2]))?,
             );
-            let mut dev = [0.0; OCTANTS];
-            for (o, d) in dev.iter_mut().enumerate() {
-                if len[o] as f64 >= MIN_SIDE_PX {
-                    // the level of rank n/2, as median_of takes it
-                    // (a few dozen: sorting them is quicker than selection)
-                    let v = &mut self.oct_u8[o * n..o * n + len[o]];
-                    v.sort_unstable();
-                    *d = v[len[o] / 2] as f64 - bg;
-                }
-            }
-            return Some((bg, level, dev));
+            return Some((bg, level, side.map(|v| v.map_or(0.0, |v| v - bg))));
         }
-        for ((&c, &vf), &o) in self.ring.iter().zip(&self.vs).zip(&self.oct) {
-            if c == 0 {
-                continue;
-            }
-            let v = vf as f64;
-            if c == 1 {
-                self.ring_out[o as usize % OCTANTS].push(v);
-                self.all_out.push(v);
-            } else {
-                self.all_in.push(v);
+        for v in self.ring_out.iter_mut() {
+            v.clear();
+        }
+        self.all_out.clear();
+        self.all_in.clear();
+        for o in 0..OCTANTS {
+            for k in span(o) {
+                let c = class(self.xs[k], self.ys[k]);
+                let v = self.vs[k] as f64;
+                if c == 1 {
+                    self.ring_out[o].push(v);
+                    self.all_out.push(v);
+                } else if c == 2 {
+                    self.all_in.push(v);
+                }
             }
         }
         let (bg, level) = (median_of(&mut self.all_out)?, median_of(&mut self.all_in)?);
@@ -1186,6 +1198,7 @@ fn refine_disc(
     // initial levels: medians outside and inside the rim, or those a refit
     // starts from (the first gathering is that of an edge width of 1 px
     // either way)
+    sc.sort_by_ring(r);
     let (mut bg, mut level, mut dev) = match warm {
         Some(w) => {
             wr = w.wr;
@@ -1193,7 +1206,6 @@ fn refine_disc(
         }
         None => sc.start_levels(r)?,
     };
-    sc.sort_by_ring(r);
     let mut at = (cx, cy, r);
     if (level - bg) * sign <= 0.0 {
         return None;
@@ -1453,6 +1465,7 @@ mod tests {
                 assert_eq!(sc.oct[k] as usize, o, "{k}");
             }
             let r = rng.random_range(3.0..12.0);
+            sc.sort_by_ring(r);
             assert_eq!(
                 sc.start_levels(r),
                 start_levels_reference(&refp, &oct, cx, cy, r)
@@ -1570,6 +1583,7 @@ mod tests {
                     .count();
                 let r = rng.random_range(3.0..12.0);
                 let oct: Vec<usize> = refp.iter().map(|p| octant(p.0 - cx, p.1 - cy)).collect();
+                sc.sort_by_ring(r);
                 assert_eq!(
                     sc.start_levels(r),
                     start_levels_reference(&refp, &oct, cx, cy, r),
@@ -1586,7 +1600,8 @@ mod tests {
     }
 
     /// The starting levels of 8-bit frames, from histograms, equal those by
-    /// selection, on random annuli of integer levels (few, many and tied).
+    /// selection and the reference's, on random annuli of integer levels
+    /// (few, many and tied).
     #[test]
     fn start_levels_from_histograms_equal_selection() {
         let mut rng = ChaCha8Rng::seed_from_u64(11);
@@ -1594,6 +1609,7 @@ mod tests {
             let n = rng.random_range(0..1500usize);
             let top = if case % 3 == 0 { 4 } else { 256 };
             let mut sc = Scratch::default();
+            let (mut refp, mut oct) = (Vec::new(), Vec::new());
             for _ in 0..n {
                 let (x, y) = (
                     rng.random_range(-20.0..20.0f32),
@@ -1603,10 +1619,14 @@ mod tests {
                 sc.ys.push(y);
                 sc.vs.push(rng.random_range(0..top) as f32);
                 sc.oct.push(octant(x as f64, y as f64) as u8);
+                refp.push((x as f64, y as f64, *sc.vs.last().unwrap() as f64));
+                oct.push(octant(x as f64, y as f64));
             }
             let r = rng.random_range(3.0..15.0);
+            sc.sort_by_ring(r);
             sc.u8_levels = false;
             let slow = sc.start_levels(r);
+            assert_eq!(slow, start_levels_reference(&refp, &oct, 0.0, 0.0, r));
             sc.u8_levels = true;
             assert_eq!(sc.start_levels(r), slow, "case {case}, n {n}, r {r}");
         }
