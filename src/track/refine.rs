@@ -229,7 +229,7 @@ impl Scratch {
             let mut hist = [[0u32; 256]; 4];
             // each octant's outer-ring median, where it has enough pixels
             let mut side = [None; OCTANTS];
-            for o in 0..OCTANTS {
+            for (o, side) in side.iter_mut().enumerate() {
                 let s = span(o);
                 let n = s.len();
                 // the rings, then the counts (two loops: the first vectorises)
@@ -255,7 +255,7 @@ impl Scratch {
                     // (a few dozen: sorting them is quicker than selection)
                     let v = &mut self.oct_u8[..len];
                     v.sort_unstable();
-                    side[o] = Some(v[len / 2] as f64);
+                    *side = Some(v[len / 2] as f64);
                 }
             }
             let count = |h: &[u32; 256]| h.iter().map(|&c| c as usize).sum::<usize>();
