@@ -62,10 +62,11 @@ struct Scratch {
     all_in: Vec<f64>,
     /// The neighbours whose masks reach the gathered square.
     neigh: Vec<(f64, f64, f64)>,
-    /// Octant-and-ring sort: each pixel's bucket, the start of each octant's
-    /// segment, the end of each ring bin in the sorted order, and the sort's
-    /// second buffers.
+    /// Octant-and-ring sort: each pixel's bucket and its slot in the sorted
+    /// order, the start of each octant's segment, the end of each ring bin in
+    /// the sorted order, and the sort's second buffers.
     bins: Vec<u8>,
+    dest: Vec<u32>,
     seg: [usize; OCTANTS],
     ring_end: [[usize; RING_BINS]; OCTANTS],
     tx: Vec<f32>,
@@ -162,29 +163,38 @@ impl Scratch {
             &mut self.ty[..total],
             &mut self.tv[..total],
         );
-        // pixel k goes to the next slot of its bucket in interleave k % 2
-        let mut put = |k: usize, half: usize| {
-            // SAFETY: k < n (the slices' length), and the slot j < total:
-            // the counting sort's starts plus counts end within the padded
-            // total
+        // pixel k goes to the next slot of its bucket in interleave k % 2:
+        // first every pixel's slot, then the moves (in one loop, each load
+        // of a pixel could wait on the stores to slots not yet known)
+        self.dest.resize(n, 0);
+        let dest = &mut self.dest[..n];
+        let mut slot = |k: usize, half: usize| {
+            // SAFETY: k < n (the length of bins and dest)
             unsafe {
                 let s = start
                     .get_unchecked_mut(half)
                     .get_unchecked_mut(*self.bins.get_unchecked(k) as usize);
-                let j = *s as usize;
+                *dest.get_unchecked_mut(k) = *s;
                 *s += 1;
-                debug_assert!(j < total);
+            }
+        };
+        for k in (0..n & !1).step_by(2) {
+            slot(k, 0);
+            slot(k + 1, 1);
+        }
+        if n % 2 == 1 {
+            slot(n - 1, 0);
+        }
+        for (k, &j) in dest.iter().enumerate() {
+            let j = j as usize;
+            // SAFETY: k < n, and the slot j < total: the counting sort's
+            // starts plus counts end within the padded total
+            debug_assert!(j < total);
+            unsafe {
                 *tx.get_unchecked_mut(j) = *xs.get_unchecked(k);
                 *ty.get_unchecked_mut(j) = *ys.get_unchecked(k);
                 *tv.get_unchecked_mut(j) = *vs.get_unchecked(k);
             }
-        };
-        for k in (0..n & !1).step_by(2) {
-            put(k, 0);
-            put(k + 1, 1);
-        }
-        if n % 2 == 1 {
-            put(n - 1, 0);
         }
         std::mem::swap(&mut self.xs, &mut self.tx);
         std::mem::swap(&mut self.ys, &mut self.ty);
