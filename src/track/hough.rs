@@ -1671,10 +1671,26 @@ pub(crate) const OCTANT_PRIOR_PX: f64 = 2.0;
 pub(crate) const SCALE_ITERS: usize = 3;
 
 /// The disc fit stops (from its second iteration on) once a step of the
-/// centre and radius is below this (px). It converges linearly, each step
-/// about a tenth of the one before (clean frames, medians: 0.047, 0.0061,
-/// 0.00075 px), so what is left after the last step is about 0.1 of it.
+/// centre and radius is below this (px), or the next one is predicted to be
+/// below [`STOP_NEXT_PX`]. It converges linearly, each step about a tenth
+/// of the one before (clean frames, medians: 0.047, 0.0061, 0.00075 px), so
+/// what is left after the last step is about 0.1 of it.
 pub(crate) const STOP_STEP_PX: f64 = 2e-3;
+
+/// The fit also stops once the next step, predicted from the ratio of the
+/// last two (linear convergence: next = step^2 / previous), is below this
+/// (px): on clean frames that saves the third iteration (0.0061 px, then a
+/// predicted 0.0008) at no cost (centre RMS 0.0082 px either way); with
+/// 8 px blur the centre RMS went from 0.0274 to 0.0281 px (the Huber scale
+/// of the third iteration is not applied), hard frames unchanged, pile
+/// recall 0.9010 -> 0.9018; the refinement's instructions -6.5 %.
+pub(crate) const STOP_NEXT_PX: f64 = 1e-3;
+
+/// Whether the disc fit has converged after iteration `iter`, whose step
+/// was `step` and the one before `prev` (px; infinite before the first).
+pub(crate) fn converged(iter: usize, step: f64, prev: f64) -> bool {
+    iter >= 1 && (step < STOP_STEP_PX || step * step < STOP_NEXT_PX * prev)
+}
 
 /// Standard errors an octant's contrast must exceed to count as standing
 /// out from the noise.
@@ -1866,6 +1882,7 @@ fn refine_disc_reference(
     let mut sums = [OctantSums::default(); OCTANTS];
     // the last step of the centre
     let mut last = (0.0f64, 0.0f64);
+    let mut last_step = f64::INFINITY;
     for iter in 0..15 {
         let band = 1.5 + wr;
         let (g0, g1, g2) = gathered_at;
@@ -1956,6 +1973,7 @@ fn refine_disc_reference(
         let back = iter >= 2 && delta[0] * last.0 + delta[1] * last.1 < 0.0;
         let f = if step > lim { lim / step } else { 1.0 } * if back { 0.5 } else { 1.0 };
         last = (f * delta[0], f * delta[1]);
+        let prev_step = std::mem::replace(&mut last_step, step);
         cx += f * delta[0];
         cy += f * delta[1];
         r += f * delta[2];
@@ -1975,7 +1993,7 @@ fn refine_disc_reference(
         if !(cx.is_finite() && cy.is_finite() && r > 0.5) {
             return None;
         }
-        if step < STOP_STEP_PX && iter >= 1 {
+        if converged(iter, step, prev_step) {
             break;
         }
     }

@@ -29,9 +29,9 @@
 
 use super::hough::CellMap;
 use super::hough::{
-    accept_fit, dist2, has_avx2, median_of, octant, rank_value, Detection, FitLevels, FrontCache,
-    HoughOptions, OctantSums, StageClock, MIN_OCTANTS, MIN_SIDE_PX, OCTANTS, OCTANT_PRIOR_PX,
-    SCALE_ITERS, STOP_STEP_PX,
+    accept_fit, converged, dist2, has_avx2, median_of, octant, rank_value, Detection, FitLevels,
+    FrontCache, HoughOptions, OctantSums, StageClock, MIN_OCTANTS, MIN_SIDE_PX, OCTANTS,
+    OCTANT_PRIOR_PX, SCALE_ITERS,
 };
 use crate::render::frames::{GrayFrame, Pixels, Polarity};
 
@@ -1234,6 +1234,7 @@ fn refine_disc(
     let mut osums = [OctantSums::default(); OCTANTS];
     // the last step of the centre
     let mut last = (0.0f64, 0.0f64);
+    let mut last_step = f64::INFINITY;
     for iter in 0..15 {
         let band = 1.5 + wr;
         let (g0, g1, g2) = at;
@@ -1358,6 +1359,7 @@ fn refine_disc(
         let back = iter >= 2 && ds[0] * last.0 + ds[1] * last.1 < 0.0;
         let f = if step > lim { lim / step } else { 1.0 } * if back { 0.5 } else { 1.0 };
         last = (f * ds[0], f * ds[1]);
+        let prev_step = std::mem::replace(&mut last_step, step);
         cx += f * ds[0];
         cy += f * ds[1];
         r += f * ds[2];
@@ -1377,7 +1379,7 @@ fn refine_disc(
         if !(cx.is_finite() && cy.is_finite() && r > 0.5) {
             return None;
         }
-        if step < STOP_STEP_PX && iter >= 1 {
+        if converged(iter, step, prev_step) {
             break;
         }
     }
