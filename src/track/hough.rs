@@ -1573,6 +1573,23 @@ pub(crate) fn gather_reference(
 /// count) and in the fast fit. `keys` may be reordered; a rank beyond them
 /// gives NaN.
 pub(crate) fn rank_value(keys: &mut [u32], k: usize) -> f64 {
+    #[cfg(target_arch = "x86_64")]
+    if has_avx2() {
+        // the bucket numbers' loop vectorises with AVX2's unsigned min and
+        // max (the same integers either way)
+        #[target_feature(enable = "avx2")]
+        unsafe fn avx2(keys: &mut [u32], k: usize) -> f64 {
+            rank_value_body(keys, k)
+        }
+        // SAFETY: the CPU has AVX2
+        return unsafe { avx2(keys, k) };
+    }
+    rank_value_body(keys, k)
+}
+
+/// [`rank_value`], compiled with and without AVX2.
+#[inline(always)]
+fn rank_value_body(keys: &mut [u32], k: usize) -> f64 {
     if k >= keys.len() {
         return f64::NAN;
     }
