@@ -89,8 +89,24 @@ impl Scratch {
     /// Orders the gathered pixels by octant, then by their distance
     /// t = |rho - r| from the circle of radius `r` around the gathering
     /// point, in bins of [`RING_BIN_PX`] (a stable counting sort), and pads
-    /// each octant's segment to a multiple of [`LANES`] with pixels of weight 0.
+    /// each octant's segment to a multiple of [`LANES`] with pixels of weight
+    /// 0. Compiled with AVX2 where the CPU has it (the same arithmetic).
     fn sort_by_ring(&mut self, r: f64) {
+        #[cfg(target_arch = "x86_64")]
+        if has_avx2() {
+            #[target_feature(enable = "avx2")]
+            unsafe fn avx2(sc: &mut Scratch, r: f64) {
+                sc.sort_by_ring_body(r)
+            }
+            // SAFETY: the CPU has AVX2
+            return unsafe { avx2(self, r) };
+        }
+        self.sort_by_ring_body(r)
+    }
+
+    /// [`Self::sort_by_ring`], compiled with and without AVX2.
+    #[inline(always)]
+    fn sort_by_ring_body(&mut self, r: f64) {
         let n = self.xs.len();
         // f32 bins (a branch-free loop that vectorises); their rounding, about
         // 1e-6 px, is covered by the allowance of the prefix bound
@@ -1173,7 +1189,38 @@ fn octant_system(s: &[f64; 28]) -> ([[f64; 7]; 7], [f64; 7]) {
 /// The reference's `refine_disc`, in single precision (see the module docs):
 /// the octants' normal equations summed per octant, and their backgrounds
 /// eliminated (a Schur complement) before the shared parameters are solved.
+/// Compiled with AVX2 where the CPU has it (for the loops the compiler
+/// vectorises; no fused multiply-adds, so the same arithmetic either way).
 fn refine_disc(
+    frame: &GrayFrame,
+    d: &Detection,
+    neigh: &[(f64, f64, f64)],
+    opts: &HoughOptions,
+    sc: &mut Scratch,
+    warm: Option<&FitLevels>,
+) -> Option<(Detection, FitLevels)> {
+    #[cfg(target_arch = "x86_64")]
+    if has_avx2() {
+        #[target_feature(enable = "avx2")]
+        unsafe fn avx2(
+            frame: &GrayFrame,
+            d: &Detection,
+            neigh: &[(f64, f64, f64)],
+            opts: &HoughOptions,
+            sc: &mut Scratch,
+            warm: Option<&FitLevels>,
+        ) -> Option<(Detection, FitLevels)> {
+            refine_disc_body(frame, d, neigh, opts, sc, warm)
+        }
+        // SAFETY: the CPU has AVX2
+        return unsafe { avx2(frame, d, neigh, opts, sc, warm) };
+    }
+    refine_disc_body(frame, d, neigh, opts, sc, warm)
+}
+
+/// [`refine_disc`], compiled with and without AVX2.
+#[inline(always)]
+fn refine_disc_body(
     frame: &GrayFrame,
     d: &Detection,
     neigh: &[(f64, f64, f64)],
