@@ -231,6 +231,7 @@ impl Scratch {
     /// the ring-distance bins that can hold ring pixels are visited (those of
     /// 1.25 <= t < 4.75 px, a margin of a bin around the rings covering the
     /// bins' f32 rounding), each pixel tested exactly as the reference does.
+    #[inline(always)]
     fn start_levels(&mut self, r: f64) -> Option<(f64, f64, [f64; OCTANTS])> {
         let (o_lo, o_hi) = ((r + 1.5).powi(2), (r + 3.0).powi(2));
         let (i_lo, i_hi) = ((r - 4.5).max(0.0).powi(2), (r - 1.5).max(0.0).powi(2));
