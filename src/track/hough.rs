@@ -1793,9 +1793,13 @@ pub(crate) fn octant(dx: f64, dy: f64) -> usize {
 /// The starting levels of the disc model from the pixels of `px` (gathered
 /// around `(cx, cy)`, octants `oct`): the medians of the outer ring
 /// `r + 1.5 ..= r + 3` (background B) and of the inner ring
-/// `r - 4.5 ..= r - 1.5` (disc level L; the annulus the first gathering
-/// covers), and each octant's outer-ring median less B (0 for an octant with
-/// fewer than [`MIN_SIDE_PX`] pixels there). `None` if a ring is empty.
+/// `r - 3 ..= r - 1.5` (disc level L), and each octant's outer-ring median
+/// less B (0 for an octant with fewer than [`MIN_SIDE_PX`] pixels there).
+/// `None` if a ring is empty. (Levels and backgrounds enter the model
+/// linearly, so they only start the fit. With an inner ring r - 4.5 ..=
+/// r - 1.5, twice the pixels, the centre RMS was the same in clean and hard
+/// frames (0.0082, 0.0552 px), 0.0281 instead of 0.0282 px with 8 px blur,
+/// and pile recall 0.9018 instead of 0.9021.)
 pub(crate) fn start_levels_reference(
     px: &[(f64, f64, f64)],
     oct: &[usize],
@@ -1806,7 +1810,7 @@ pub(crate) fn start_levels_reference(
     let mut outer: [Vec<f64>; OCTANTS] = Default::default();
     let (mut all_out, mut all_in) = (Vec::new(), Vec::new());
     let (o_lo, o_hi) = ((r + 1.5).powi(2), (r + 3.0).powi(2));
-    let (i_lo, i_hi) = ((r - 4.5).max(0.0).powi(2), (r - 1.5).max(0.0).powi(2));
+    let (i_lo, i_hi) = ((r - 3.0).max(0.0).powi(2), (r - 1.5).max(0.0).powi(2));
     for (&(x, y, v), &o) in px.iter().zip(oct) {
         let d2 = (x - cx).powi(2) + (y - cy).powi(2);
         if d2 >= o_lo && d2 <= o_hi {

@@ -229,15 +229,15 @@ impl Scratch {
     /// around the disc's start and sorted by [`Self::sort_by_ring`] with the
     /// same `r`: the reference's `start_levels_reference` in `hough.rs`. Only
     /// the ring-distance bins that can hold ring pixels are visited (those of
-    /// 1.25 <= t < 4.75 px, a margin of a bin around the rings covering the
+    /// 1.25 <= t < 3.25 px, a margin of a bin around the rings covering the
     /// bins' f32 rounding), each pixel tested exactly as the reference does.
     #[inline(always)]
     fn start_levels(&mut self, r: f64) -> Option<(f64, f64, [f64; OCTANTS])> {
         let (o_lo, o_hi) = ((r + 1.5).powi(2), (r + 3.0).powi(2));
-        let (i_lo, i_hi) = ((r - 4.5).max(0.0).powi(2), (r - 1.5).max(0.0).powi(2));
-        // the bins of t in [1.25, 4.75): the rings are 1.5 <= t <= 3 outside
-        // and 1.5 <= t <= 4.5 inside
-        let (b_lo, b_hi) = ((1.25 / RING_BIN_PX) as usize, (4.75 / RING_BIN_PX) as usize);
+        let (i_lo, i_hi) = ((r - 3.0).max(0.0).powi(2), (r - 1.5).max(0.0).powi(2));
+        // the bins of t in [1.25, 3.25): the rings are 1.5 <= t <= 3 outside
+        // and inside
+        let (b_lo, b_hi) = ((1.25 / RING_BIN_PX) as usize, (3.25 / RING_BIN_PX) as usize);
         let span = |o: usize| self.ring_end[o][b_lo - 1]..self.ring_end[o][b_hi - 1];
         // each pixel's ring: 1 outer, 2 inner, 0 neither (the rings are disjoint)
         let class = |x: f32, y: f32| {
