@@ -29,9 +29,9 @@
 
 use super::hough::CellMap;
 use super::hough::{
-    accept_fit, converged, dist2, has_avx2, median_of, octant, rank_value, Detection, FitLevels,
-    FrontCache, HoughOptions, OctantSums, StageClock, MIN_OCTANTS, MIN_SIDE_PX, OCTANTS,
-    OCTANT_PRIOR_PX, SCALE_ITERS,
+    accept_fit, converged, dist2, has_avx2, masks_settled, median_of, octant, rank_value,
+    Detection, FitLevels, FrontCache, HoughOptions, OctantSums, StageClock, MIN_OCTANTS,
+    MIN_SIDE_PX, OCTANTS, OCTANT_PRIOR_PX, SCALE_ITERS,
 };
 use crate::render::frames::{GrayFrame, Pixels, Polarity};
 
@@ -405,27 +405,39 @@ pub(crate) fn refine_all_timed(
     let mut pass1 = Vec::with_capacity(coarse.len());
     let mut all: Vec<(f64, f64, f64)> = Vec::new();
     let mut strong: Vec<(f64, f64, f64)> = Vec::new();
+    let (mut all_idx, mut strong_idx) = (Vec::new(), Vec::new());
+    // the candidates that masked each pass-1 fit (increasing), its
+    // `used[at..at + n]`
+    let mut used: Vec<usize> = Vec::new();
     for (i, d) in coarse.iter().enumerate() {
         grid.around(d, &mut cand);
         all.clear();
         strong.clear();
+        all_idx.clear();
+        strong_idx.clear();
+        // (cand is in increasing order)
         for &j in &cand {
             let o = &coarse[j];
             if j != i && near(o, d) && !front1.in_front(frame, coarse, i, j) {
                 all.push((o.x_px, o.y_px, o.r_px));
+                all_idx.push(j);
                 if stronger(o, d, i, j) {
                     strong.push((o.x_px, o.y_px, o.r_px));
+                    strong_idx.push(j);
                 }
             }
         }
-        let alone = all.is_empty();
-        let fit = refine_disc(frame, d, &all, opts, &mut sc, None).or_else(|| {
-            (strong.len() < all.len())
-                .then(|| refine_disc(frame, d, &strong, opts, &mut sc, None))
-                .flatten()
-        });
-        if let Some((f, levels)) = fit {
-            pass1.push((f, alone, levels));
+        let fit = refine_disc(frame, d, &all, opts, &mut sc, None)
+            .map(|f| (f, &all_idx))
+            .or_else(|| {
+                (strong.len() < all.len())
+                    .then(|| refine_disc(frame, d, &strong, opts, &mut sc, None))
+                    .flatten()
+                    .map(|f| (f, &strong_idx))
+            });
+        if let Some(((f, levels), masks)) = fit {
+            pass1.push((f, (used.len(), masks.len()), levels, i));
+            used.extend_from_slice(masks);
         }
     }
     clock.mark("refine pass 1");
@@ -434,25 +446,28 @@ pub(crate) fn refine_all_timed(
         &dets,
         opts.min_distance_px.unwrap_or(0.75 * opts.radius_min_px),
     );
-    let pass1: Vec<(Detection, bool, FitLevels)> = kept.into_iter().map(|i| pass1[i]).collect();
+    let pass1: Vec<_> = kept.into_iter().map(|i| pass1[i]).collect();
     let p1: Vec<Detection> = pass1.iter().map(|p| p.0).collect();
     let grid = NearGrid::new(&p1);
     let mut out = Vec::with_capacity(pass1.len());
     let mut neigh: Vec<(f64, f64, f64)> = Vec::new();
-    for (i, (d, alone, levels)) in pass1.iter().enumerate() {
-        grid.around(d, &mut cand);
+    let mut now = Vec::new();
+    for (i, &(d, (at, n), levels, _)) in pass1.iter().enumerate() {
+        grid.around(&d, &mut cand);
         neigh.clear();
+        now.clear();
         for &j in &cand {
             let o = &p1[j];
-            if j != i && near(o, d) && !front2.in_front(frame, &p1, i, j) {
+            if j != i && near(o, &d) && !front2.in_front(frame, &p1, i, j) {
                 neigh.push((o.x_px, o.y_px, o.r_px));
+                now.push((pass1[j].3, *o));
             }
         }
-        if *alone && neigh.is_empty() {
-            out.push(*d);
+        if masks_settled(&used[at..at + n], &mut now, coarse) {
+            out.push(d);
             continue;
         }
-        out.push(refine_disc(frame, d, &neigh, opts, &mut sc, Some(levels)).map_or(*d, |f| f.0));
+        out.push(refine_disc(frame, &d, &neigh, opts, &mut sc, Some(&levels)).map_or(d, |f| f.0));
     }
     clock.mark("refine pass 2");
     out
