@@ -112,24 +112,21 @@ impl Scratch {
         // 1e-6 px, is covered by the allowance of the prefix bound
         let (rf, inv_bin) = (r as f32, (1.0 / RING_BIN_PX) as f32);
         let top = (RING_BINS - 1) as f32;
-        self.bins.clear();
-        self.bins.extend(
-            self.xs
-                .iter()
-                .zip(&self.ys)
-                .zip(&self.oct)
-                .map(|((&x, &y), &o)| {
-                    let t = ((x * x + y * y).sqrt() - rf).abs();
-                    // t * inv_bin is finite and >= 0 (offsets are finite), and
-                    // at most `top` after min: the truncation the `as` cast
-                    // would do, without its saturation checks (which do not
-                    // vectorise); a NaN (impossible) is mapped to bin 0 by max
-                    let b = (t * inv_bin).max(0.0).min(top);
-                    // SAFETY: 0 <= b <= 31, representable as i32
-                    let b = (unsafe { b.to_int_unchecked::<i32>() }) as u8;
-                    (o << 5) | b
-                }),
-        );
+        // (a plain loop over slices, which is inlined here and so compiled
+        // with AVX2; an iterator's `extend` was not)
+        self.bins.resize(n, 0);
+        let (xs, ys, oct) = (&self.xs[..n], &self.ys[..n], &self.oct[..n]);
+        for (((q, &x), &y), &o) in self.bins.iter_mut().zip(xs).zip(ys).zip(oct) {
+            let t = ((x * x + y * y).sqrt() - rf).abs();
+            // t * inv_bin is finite and >= 0 (offsets are finite), and at
+            // most `top` after min: the truncation the `as` cast would do,
+            // without its saturation checks (which do not vectorise); a NaN
+            // (impossible) is mapped to bin 0 by max
+            let b = (t * inv_bin).max(0.0).min(top);
+            // SAFETY: 0 <= b <= 31, representable as i32
+            let b = (unsafe { b.to_int_unchecked::<i32>() }) as u8;
+            *q = (o << 5) | b;
+        }
         // two interleaved counts, so that a run of equal buckets does not
         // make each count wait for the one before
         let mut count = [[0u32; OCTANTS * RING_BINS]; 2];
