@@ -522,7 +522,7 @@ fn last_in(g: i64, inner: i64, hi: i64, test: impl Fn(i64) -> bool) -> i64 {
 /// decision is bit for bit the same): an interval, as the test is monotone in
 /// |c - nx|, found exactly from square-root first guesses ([`first_in`],
 /// [`last_in`]); `None` if the mask misses the row's columns `[c_lo, c_hi]`.
-#[inline]
+#[inline(always)]
 fn mask_span(y: f64, (nx, ny, nr): (f64, f64, f64), c_lo: i64, c_hi: i64) -> Option<(i64, i64)> {
     let ey = (y - ny).powi(2);
     let t = (nr + 1.0).powi(2);
@@ -731,6 +731,28 @@ fn gather(
     neigh: &[(f64, f64, f64)],
     sc: &mut Scratch,
 ) {
+    // compiled with AVX2 where the CPU has it (the same arithmetic)
+    #[cfg(target_arch = "x86_64")]
+    if has_avx2() {
+        #[target_feature(enable = "avx2")]
+        #[allow(clippy::too_many_arguments)]
+        unsafe fn avx2(
+            frame: &GrayFrame,
+            cx: f64,
+            cy: f64,
+            lo: f64,
+            hi: f64,
+            neigh: &[(f64, f64, f64)],
+            sc: &mut Scratch,
+        ) {
+            match &frame.pixels {
+                Pixels::U8(p) => gather_typed(p, frame, cx, cy, lo, hi, neigh, sc),
+                Pixels::U16(p) => gather_typed(p, frame, cx, cy, lo, hi, neigh, sc),
+            }
+        }
+        // SAFETY: the CPU has AVX2
+        return unsafe { avx2(frame, cx, cy, lo, hi, neigh, sc) };
+    }
     match &frame.pixels {
         Pixels::U8(p) => gather_typed(p, frame, cx, cy, lo, hi, neigh, sc),
         Pixels::U16(p) => gather_typed(p, frame, cx, cy, lo, hi, neigh, sc),
@@ -744,7 +766,7 @@ fn gather(
 /// boundary is found exactly, with the reference's own comparisons, from a
 /// square-root first guess that is nearly always right (two tests an end).
 #[allow(clippy::too_many_arguments)]
-#[inline]
+#[inline(always)]
 fn gather_typed<T: Copy + Into<f32>>(
     pix: &[T],
     frame: &GrayFrame,
