@@ -80,6 +80,15 @@ struct Scratch {
     row_masks: Vec<(i64, i64)>,
 }
 
+/// The part of a disc fit's first gathering (t = |rho - r| <= 4.5 px from
+/// the start) that is gathered at first: t <= CORE_PX. The fit's pixels
+/// (weight > 0) lie within the band 1.5 + w plus how far the disc has moved,
+/// about 2.6 px on sharp edges, and the starting levels' rings within 3 px;
+/// the rest (a third of the annulus) is gathered only when an iteration
+/// reaches beyond the core. The same result, with fewer pixels gathered and
+/// sorted.
+const CORE_PX: f64 = 3.25;
+
 /// Width of the ring-distance bins of [`Scratch::sort_by_ring`] (px).
 const RING_BIN_PX: f64 = 0.25;
 /// Ring-distance bins: the last one holds everything farther.
@@ -1275,18 +1284,14 @@ fn refine_disc_body(
     sc.u8_levels = matches!(frame.pixels, Pixels::U8(_));
     // the reference's gathering: the band with this margin, again once the
     // centre and radius have moved by more than the margin less a quarter
-    // pixel (a band widened by a blurred edge stays cut at the annulus)
+    // pixel (a band widened by a blurred edge stays cut at the annulus).
+    // Of the first gathering only its core (t <= CORE_PX) is gathered until
+    // an iteration's pixels reach beyond it
     let margin = 2.0;
     let band0 = 1.5 + wr;
-    gather(
-        frame,
-        cx,
-        cy,
-        r - band0 - margin,
-        r + band0 + margin,
-        neigh,
-        sc,
-    );
+    const { assert!(CORE_PX < 2.5 + 2.0) };
+    gather(frame, cx, cy, r - CORE_PX, r + CORE_PX, neigh, sc);
+    let mut core = true;
     // initial levels: medians outside and inside the rim, or those a refit
     // starts from (the first gathering is that of an edge width of 1 px
     // either way)
@@ -1332,6 +1337,7 @@ fn refine_disc_body(
             );
             sc.sort_by_ring(r);
             at = (cx, cy, r);
+            core = false;
         }
         let (g0, g1, g2) = at;
         // a pixel at ring distance t = |rho - r| from the gathered circle is
@@ -1339,6 +1345,20 @@ fn refine_disc_body(
         // the pixels (sorted by t) beyond band + shift + change carry weight
         // 0 and are skipped (a small allowance covers f32 rounding)
         let moved = ((cx - g0).powi(2) + (cy - g1).powi(2)).sqrt() + (r - g2).abs() + 0.01;
+        if core && band + moved > CORE_PX {
+            // the whole first gathering
+            gather(
+                frame,
+                g0,
+                g1,
+                g2 - band0 - margin,
+                g2 + band0 + margin,
+                neigh,
+                sc,
+            );
+            sc.sort_by_ring(g2);
+            core = false;
+        }
         let model = |o: usize| Model {
             ox: (cx - g0) as f32,
             oy: (cy - g1) as f32,
