@@ -83,11 +83,12 @@ struct Scratch {
 /// The part of a disc fit's first gathering (t = |rho - r| <= 4.5 px from
 /// the start) that is gathered at first: t <= CORE_PX. The fit's pixels
 /// (weight > 0) lie within the band 1.5 + w plus how far the disc has moved,
-/// about 2.6 px on sharp edges, and the starting levels' rings within 3 px;
+/// about 2.6 px on sharp edges, and the starting levels' rings within 3 px
+/// (their bins, up to 3.25 px, are read, but only pixels in a ring count);
 /// the rest (a third of the annulus) is gathered only when an iteration
 /// reaches beyond the core. The same result, with fewer pixels gathered and
 /// sorted.
-const CORE_PX: f64 = 3.25;
+const CORE_PX: f64 = 3.0;
 
 /// Width of the ring-distance bins of [`Scratch::sort_by_ring`] (px).
 const RING_BIN_PX: f64 = 0.25;
