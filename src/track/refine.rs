@@ -19,6 +19,8 @@
 //!   gathered around, so that each iteration visits only the prefix that
 //!   can lie in the current band (the band plus how far centre and radius
 //!   have moved since): the pixels skipped would get weight 0;
+//! * gathering at first only the core of the first annulus ([`CORE_PX`]),
+//!   which holds every pixel of weight > 0 until the fit reaches beyond it;
 //! * finding each candidate's neighbours in a grid of buckets instead of
 //!   scanning every other candidate, and reusing buffers across discs.
 //!
