@@ -592,7 +592,9 @@ unsafe fn edge_map_u8_avx2(px: &[u8], w: usize, h: usize, thr_raw: f64) -> EdgeM
             gyr[k] = y as i16;
             bits[k / 64] |= ((x * x + y * y > thr2) as u64) << (k % 64);
         }
-        // the row's edges, at most n of them
+        // the row's edges, at most n of them (a loop per set bit: listing
+        // each word's bits 8 at a time without a branch per word, then
+        // writing the edges, measured slower, 0.43 ms against 0.39)
         edges.reserve(n);
         let mut len = edges.len();
         let out = edges.as_mut_ptr();
@@ -785,6 +787,7 @@ fn vote_body(
                 let i = iy as u32 * w as u32 + ix as u32;
                 cell[k] = if inside { i } else { OUT };
             }
+            // (a branch-free push of the rare seeds measured no faster)
             for &i in &cell[..n] {
                 if i != OUT {
                     let i = i as usize;
@@ -886,7 +889,9 @@ fn find_peaks_seeded(
         .filter(|&r| start[r + 1] > start[r])
         .map(|r| (r, start[r], start[r + 1]))
         .collect();
-    let mut cols = vec![0u64; w.div_ceil(64)];
+    // one word more than the columns need: a neighbourhood's bits spill
+    // into the next word without a test
+    let mut cols = vec![0u64; w.div_ceil(64) + 1];
     // first group whose row can reach the current row, first row not done
     let (mut g0, mut next_row) = (0usize, 0usize);
     for gi in 0..groups.len() {
@@ -902,12 +907,10 @@ fn find_peaks_seeded(
                     let c = c as usize;
                     let (c0, c1) = (c.saturating_sub(1), (c + 1).min(w - 1));
                     // the 1 to 3 bits of columns c0..=c1 at once
-                    let m = (1u64 << (c1 - c0 + 1)) - 1;
-                    let (j, s) = (c0 / 64, c0 % 64);
-                    cols[j] |= m << s;
-                    if s + (c1 - c0 + 1) > 64 {
-                        cols[j + 1] |= m >> (64 - s);
-                    }
+                    let m = ((1u128 << (c1 - c0 + 1)) - 1) << (c0 % 64);
+                    let j = c0 / 64;
+                    cols[j] |= m as u64;
+                    cols[j + 1] |= (m >> 64) as u64;
                     lo = lo.min(j);
                     hi = hi.max(c1 / 64);
                 }
@@ -915,14 +918,21 @@ fn find_peaks_seeded(
             }
             for (j, word) in cols.iter_mut().enumerate().take(hi + 1).skip(lo) {
                 let mut m = std::mem::take(word);
+                // room for every cell of the word; each written, kept if
+                // it reaches min_votes (no branch on the sum)
+                cands.reserve(m.count_ones() as usize);
+                let (out, mut len) = (cands.as_mut_ptr(), cands.len());
                 while m != 0 {
                     let cc = j * 64 + m.trailing_zeros() as usize;
                     m &= m - 1;
                     let s = sum3_fast(acc, w, h, cc, rr);
-                    if s >= min_votes {
-                        cands.push((s, rr * w + cc));
-                    }
+                    // SAFETY: at most count_ones(word) cells written past
+                    // the length, which the reserve made room for
+                    unsafe { out.add(len).write((s, rr * w + cc)) };
+                    len += (s >= min_votes) as usize;
                 }
+                // SAFETY: the cells up to len are written
+                unsafe { cands.set_len(len) };
             }
             next_row = rr + 1;
         }
@@ -956,59 +966,93 @@ fn find_peaks_seeded(
     nms(cands, w, min_dist, polarity)
 }
 
-/// [`nms_hashed`], with the accepted peaks in a flat grid of `min_dist`
-/// cells (a head per cell, a chain through the peaks) where that grid is
-/// small, as it is unless `min_dist` is tiny against the frame: no hashing.
-/// The same candidates are tested against the same accepted peaks in the
-/// same order, so the result is the same.
+/// [`nms_hashed`] with one bit per cell: each accepted peak marks every cell
+/// closer than `min_dist` in a bit map of the frame (row spans, whole words
+/// at a time), so that a candidate's test is one bit (no search of the
+/// accepted peaks, whose varying count made the search's branches
+/// unpredictable). Exactly the same test: the offsets between cells are whole
+/// numbers, so `dx^2 + dy^2` in f64 is exact, and a cell is marked iff some
+/// accepted peak passes the distance test of [`nms_hashed`]; the candidates
+/// are taken in the same order, so the result is the same. (A negative
+/// `min_dist`, which the options do not forbid, goes to [`nms_hashed`],
+/// whose cells of at least 1 px then see less than the squared distance.)
 fn nms(cands: Vec<(u32, usize)>, w: usize, min_dist: f64, polarity: Polarity) -> Vec<Peak> {
-    let cell = min_dist.max(1.0);
-    let rows = cands.iter().map(|c| c.1).max().unwrap_or(0) / w.max(1) + 1;
-    // cells, with a border of one all round so the 3x3 look-up needs no checks
-    let gw = (w as f64 / cell) as usize + 3;
-    let gh = (rows as f64 / cell) as usize + 3;
-    if w == 0 || gw.saturating_mul(gh) > 1 << 16 {
+    if w == 0 || cands.is_empty() || min_dist < 0.0 {
         return nms_hashed(cands, w, min_dist, polarity);
     }
-    const NONE: u32 = u32::MAX;
-    // each column's and row's grid cell + 1 (the same division as per
-    // candidate, once per column and row)
-    let colcell: Vec<usize> = (0..w).map(|x| (x as f64 / cell) as usize + 1).collect();
-    let rowcell: Vec<usize> = (0..rows).map(|y| (y as f64 / cell) as usize + 1).collect();
-    let mut head = vec![NONE; gw * gh];
-    let mut next: Vec<u32> = Vec::new();
-    let mut out: Vec<Peak> = Vec::new();
     let d2 = min_dist * min_dist;
-    for (s, i) in cands {
-        let (ix, iy) = (i % w, i / w);
-        let (x, y) = (ix as f64, iy as f64);
-        let (gx, gy) = (colcell[ix], rowcell[iy]);
-        let mut free = true;
-        'outer: for by in gy - 1..=gy + 1 {
-            for bx in gx - 1..=gx + 1 {
-                let mut k = head[by * gw + bx];
-                while k != NONE {
-                    let p = &out[k as usize];
-                    if (p.x - x).powi(2) + (p.y - y).powi(2) < d2 {
-                        free = false;
-                        break 'outer;
-                    }
-                    k = next[k as usize];
-                }
+    let rows = cands.iter().map(|c| c.1).max().unwrap_or(0) / w + 1;
+    let near = |dx: usize, dy: usize| (dx as f64) * (dx as f64) + (dy as f64) * (dy as f64) < d2;
+    // half[dy]: the largest |dx| of a marked cell dy rows from a peak (a row
+    // is marked while its dx = 0 cell is; none when d2 <= 0 or NaN)
+    let mut half: Vec<usize> = Vec::new();
+    let mut m = ((d2.sqrt().ceil().max(0.0) as usize).saturating_add(1)).min(w - 1);
+    let mut dy = 0;
+    while dy < rows && near(0, dy) {
+        while m > 0 && !near(m, dy) {
+            m -= 1;
+        }
+        half.push(m);
+        dy += 1;
+    }
+    // words per row, with a spare one at the end: a span's bits spill into
+    // the next word without a test
+    let wpr = w.div_ceil(64) + 1;
+    thread_local! {
+        /// The suppression bit map, all 0 between calls (each call clears
+        /// the rows it marked), reused so that it is not allocated per frame.
+        static MARKS: std::cell::RefCell<Vec<u64>> = const { std::cell::RefCell::new(Vec::new()) };
+    }
+    let mut marks = MARKS.with(|b| b.take());
+    if marks.len() < rows * wpr {
+        marks.resize(rows * wpr, 0);
+    }
+    /// Sets the bits a..=b of a row.
+    #[inline(always)]
+    fn set_span(row: &mut [u64], a: usize, b: usize) {
+        let (j, n) = (a / 64, b - a + 1);
+        if n <= 64 {
+            let m = ((1u128 << n) - 1) << (a % 64);
+            row[j] |= m as u64;
+            row[j + 1] |= (m >> 64) as u64;
+        } else {
+            for c in a..=b {
+                row[c / 64] |= 1 << (c % 64);
             }
         }
-        if free {
-            let c = gy * gw + gx;
-            next.push(head[c]);
-            head[c] = out.len() as u32;
-            out.push(Peak {
-                x,
-                y,
-                votes: s,
-                polarity,
-            });
-        }
     }
+    let (mut r_lo, mut r_hi) = (rows, 0);
+    let mut out: Vec<Peak> = Vec::new();
+    for (s, i) in cands {
+        let (x, y) = (i % w, i / w);
+        if marks[y * wpr + x / 64] >> (x % 64) & 1 != 0 {
+            continue;
+        }
+        for (dy, &m) in half.iter().enumerate() {
+            let (a, b) = (x.saturating_sub(m), (x + m).min(w - 1));
+            if dy <= y {
+                let r = (y - dy) * wpr;
+                set_span(&mut marks[r..r + wpr], a, b);
+            }
+            if dy > 0 && y + dy < rows {
+                let r = (y + dy) * wpr;
+                set_span(&mut marks[r..r + wpr], a, b);
+            }
+        }
+        r_lo = r_lo.min(y.saturating_sub(half.len()));
+        r_hi = r_hi.max((y + half.len()).min(rows));
+        out.push(Peak {
+            x: x as f64,
+            y: y as f64,
+            votes: s,
+            polarity,
+        });
+    }
+    if r_lo < r_hi {
+        marks[r_lo * wpr..r_hi * wpr].fill(0);
+    }
+    debug_assert!(marks.iter().all(|&v| v == 0));
+    MARKS.with(|b| b.replace(marks));
     out
 }
 
@@ -1277,7 +1321,9 @@ fn coarse_circles_timed(
     // the vote map is reused across the frames a thread measures
     // (allocating it afresh costs page faults). Clearing it whole measured
     // as fast as resetting only the cells voted in (that leaves the lines
-    // the next frame votes in out of the cache, and the vote slower)
+    // the next frame votes in out of the cache, and the vote slower), and
+    // faster than clearing it a few rows ahead of the votes as they go
+    // (0.27 ms clear and vote against 0.23, 150 discs)
     thread_local! {
         static MAPS: std::cell::RefCell<Vec<u16>> = const { std::cell::RefCell::new(Vec::new()) };
     }
@@ -2402,6 +2448,64 @@ mod tests {
         }
         cands.sort_by(|a, b| b.0.cmp(&a.0).then(a.1.cmp(&b.1)));
         nms_hashed(cands, w, md, Polarity::Dark)
+    }
+
+    /// The bit-map suppression keeps exactly the peaks of the grid-hashed
+    /// one, for suppression distances small and large, whole and not, zero,
+    /// negative (its square counts), infinite and NaN, on candidates that
+    /// crowd together, spread out and touch the frame's edges, with ties.
+    #[test]
+    fn marked_nms_equals_hashed() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(17);
+        for (w, h) in [
+            (1usize, 1usize),
+            (1, 40),
+            (40, 1),
+            (63, 5),
+            (64, 64),
+            (65, 70),
+            (300, 200),
+        ] {
+            for trial in 0..12 {
+                let n = rng.random_range(0..400);
+                let cluster = trial % 3 == 0;
+                let (cx, cy) = (rng.random_range(0..w), rng.random_range(0..h));
+                let mut cands: Vec<(u32, usize)> = (0..n)
+                    .map(|_| {
+                        let (x, y) = if cluster {
+                            (
+                                (cx + rng.random_range(0..9)).saturating_sub(4).min(w - 1),
+                                (cy + rng.random_range(0..9)).saturating_sub(4).min(h - 1),
+                            )
+                        } else {
+                            (rng.random_range(0..w), rng.random_range(0..h))
+                        };
+                        (rng.random_range(3..40u32), y * w + x)
+                    })
+                    .collect();
+                cands.sort_by(|a, b| b.0.cmp(&a.0).then(a.1.cmp(&b.1)));
+                cands.dedup_by_key(|c| c.1);
+                for md in [
+                    0.0,
+                    -3.0,
+                    0.5,
+                    1.0,
+                    1.5,
+                    2.0,
+                    4.0,
+                    7.3,
+                    11.25,
+                    64.0,
+                    1e9,
+                    f64::INFINITY,
+                    f64::NAN,
+                ] {
+                    let fast = nms(cands.clone(), w, md, Polarity::Bright);
+                    let slow = nms_hashed(cands.clone(), w, md, Polarity::Bright);
+                    assert_eq!(fast, slow, "{w}x{h} trial {trial} md {md}");
+                }
+            }
+        }
     }
 
     /// The seeded peak finder (seeds sorted into rows, a bit set of columns
