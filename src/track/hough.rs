@@ -273,6 +273,30 @@ fn sobel_row<T: Level>(up: &[T], mid: &[T], dn: &[T], gx: &mut [i32], gy: &mut [
     }
 }
 
+/// The value of rank `k` (0-based, k < len) of `v`: the smallest t with
+/// more than k values <= t, found by bisection over 0..=`top` (every value
+/// is <= top), each step a count of the values <= t in a loop that
+/// vectorises (16-bit lanes). Faster than counting them in a table: the
+/// table's scattered increments are one dependent load and store a value.
+#[inline(always)]
+fn rank_by_bisection(v: &[u16], k: usize, top: u16) -> u16 {
+    let (mut lo, mut hi) = (0u16, top);
+    while lo < hi {
+        let t = lo + (hi - lo) / 2;
+        // in blocks whose counts fit the 16-bit lanes
+        let le: usize = v
+            .chunks(u16::MAX as usize)
+            .map(|c| c.iter().fold(0u16, |a, &x| a + (x <= t) as u16) as usize)
+            .sum();
+        if le > k {
+            hi = t;
+        } else {
+            lo = t + 1;
+        }
+    }
+    lo
+}
+
 /// Noise standard deviation of one raw Sobel component, from the median
 /// absolute horizontal gradient over every 16th row (the value of rank n/2
 /// of the n values, found by counting: they are small integers).
@@ -281,13 +305,21 @@ fn sobel_noise<T: Level>(px: &[T], w: usize, h: usize) -> f64 {
     if w < 3 || h < 3 {
         return 0.0;
     }
-    // |gx| <= 4 * max level; 8-bit levels count in a small table at once,
-    // in four interleaved tables (consecutive values that fall in one bin
-    // would otherwise wait for each other's count), summed at the end
-    const NB: usize = 4 * 255 + 1;
-    let mut hist4: Vec<u32> = vec![0; if T::NARROW { 4 * NB } else { 0 }];
+    // |gx| <= 4 * max level; 8-bit levels' |gx| are kept, all rows', for a
+    // bisection of their rank (see rank_by_bisection), in a buffer the
+    // thread reuses (some 10^5 values: no allocation and page faults a frame)
+    thread_local! {
+        static ABS: std::cell::RefCell<Vec<u16>> = const { std::cell::RefCell::new(Vec::new()) };
+    }
     let mut vals: Vec<i32> = Vec::new();
-    let mut row_abs: Vec<u16> = Vec::new();
+    let mut abs16: Vec<u16> = if T::NARROW {
+        let mut v = ABS.with(|b| b.take());
+        v.clear();
+        v.reserve((h - 2).div_ceil(16) * (w - 2));
+        v
+    } else {
+        Vec::new()
+    };
     let mut n = 0usize;
     let mut r = 1;
     while r + 1 < h {
@@ -311,29 +343,17 @@ fn sobel_noise<T: Level>(px: &[T], w: usize, h: usize) -> f64 {
         }
         if T::NARROW {
             // |gx| of the row in a loop that vectorises (inlined, so with
-            // the caller's AVX2), then counted
+            // the caller's AVX2)
             let n = w - 2;
-            row_abs.resize(n, 0);
+            let at = abs16.len();
+            abs16.resize(at + n, 0);
             let (u0, u2) = (&up[..n], &up[2..n + 2]);
             let (m0, m2) = (&mid[..n], &mid[2..n + 2]);
             let (d0, d2) = (&dn[..n], &dn[2..n + 2]);
-            for (k, o) in row_abs.iter_mut().enumerate() {
+            for (k, o) in abs16[at..].iter_mut().enumerate() {
                 let gx = (u2[k].i() + 2 * m2[k].i() + d2[k].i())
                     - (u0[k].i() + 2 * m0[k].i() + d0[k].i());
                 *o = gx.unsigned_abs() as u16;
-            }
-            let (h0, rest) = hist4.split_at_mut(NB);
-            let (h1, rest) = rest.split_at_mut(NB);
-            let (h2, h3) = rest.split_at_mut(NB);
-            let mut quads = row_abs.chunks_exact(4);
-            for q in &mut quads {
-                h0[q[0] as usize] += 1;
-                h1[q[1] as usize] += 1;
-                h2[q[2] as usize] += 1;
-                h3[q[3] as usize] += 1;
-            }
-            for &g in quads.remainder() {
-                h0[g as usize] += 1;
             }
         } else {
             for c in 1..w - 1 {
@@ -348,11 +368,12 @@ fn sobel_noise<T: Level>(px: &[T], w: usize, h: usize) -> f64 {
     if n == 0 {
         return 0.0;
     }
-    let hist: Vec<u32> = if T::NARROW {
-        (0..NB)
-            .map(|v| hist4[v] + hist4[NB + v] + hist4[2 * NB + v] + hist4[3 * NB + v])
-            .collect()
-    } else {
+    if T::NARROW {
+        let m = rank_by_bisection(&abs16, n / 2, 4 * 255);
+        ABS.with(|b| b.replace(abs16));
+        return m as f64 / 0.6745;
+    }
+    let hist: Vec<u32> = {
         let top = vals.iter().copied().max().unwrap_or(0) as usize;
         let mut hist = vec![0u32; top + 1];
         for &v in &vals {
@@ -2396,6 +2417,34 @@ mod tests {
                 let want = vals[vals.len() / 2] as f64 / 0.6745;
                 assert_eq!(sobel_noise_u8(&px, w, h), want, "{w}x{h} spread {spread}");
                 assert_eq!(sobel_noise(&px, w, h), want);
+            }
+        }
+    }
+
+    /// The bisection's rank value is the sorted values' element of that
+    /// rank, for every rank of small lists and some of one longer than a
+    /// 16-bit count block, with ties, all equal and the extremes.
+    #[test]
+    fn rank_by_bisection_equals_sorted() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(19);
+        for (n, top) in [
+            (1usize, 1020u16),
+            (2, 1020),
+            (7, 3),
+            (50, 1020),
+            (70_000, 1020),
+            (70_000, 0),
+        ] {
+            let v: Vec<u16> = (0..n).map(|_| rng.random_range(0..=top)).collect();
+            let mut s = v.clone();
+            s.sort_unstable();
+            let ks: Vec<usize> = if n <= 50 {
+                (0..n).collect()
+            } else {
+                vec![0, 1, n / 2, n / 2 + 1, n - 2, n - 1]
+            };
+            for k in ks {
+                assert_eq!(rank_by_bisection(&v, k, 1020), s[k], "n {n} k {k}");
             }
         }
     }
