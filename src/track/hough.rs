@@ -507,6 +507,10 @@ fn edge_map_u8_body(px: &[u8], w: usize, h: usize, thr_raw: f64) -> EdgeMap {
 /// buffer and its mask bits to a row bit set (stores without branches), then
 /// the set bits are visited by their trailing zeros and written as edges.
 /// The same integers as [`edge_map_typed`], so the same edges in the same order.
+/// (Tried and slower: even and odd columns from one 32-byte load by a mask
+/// and a shift instead of the zero-extending loads, 0.41 against 0.38 ms a
+/// 1024 x 1024 frame; listing each mask word's bits 8 at a time without a
+/// branch before writing the edges, 0.43 against 0.39 ms.)
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn edge_map_u8_avx2(px: &[u8], w: usize, h: usize, thr_raw: f64) -> EdgeMap {
@@ -613,9 +617,7 @@ unsafe fn edge_map_u8_avx2(px: &[u8], w: usize, h: usize, thr_raw: f64) -> EdgeM
             gyr[k] = y as i16;
             bits[k / 64] |= ((x * x + y * y > thr2) as u64) << (k % 64);
         }
-        // the row's edges, at most n of them (a loop per set bit: listing
-        // each word's bits 8 at a time without a branch per word, then
-        // writing the edges, measured slower, 0.43 ms against 0.39)
+        // the row's edges, at most n of them
         edges.reserve(n);
         let mut len = edges.len();
         let out = edges.as_mut_ptr();
