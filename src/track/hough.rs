@@ -873,10 +873,13 @@ fn sum3_fast(acc: &[u16], w: usize, h: usize, c: usize, r: usize) -> u32 {
 /// thinned by non-maximum suppression. `seeds` lists the cells holding at
 /// least [`seed_votes`] (any order): only their neighbourhoods can hold a
 /// candidate, so only they are visited (exact, and cheap because votes are
-/// concentrated). The seeds are bucketed by row, and the cells of each row
-/// around the seeds of that row and the two next to it are marked in a bit
-/// set of the row's columns, so that each cell is summed once (no
-/// frame-sized map of cells seen) and the candidates come in raster order,
+/// concentrated). The seeds are marked in a bit map of the frame; each row
+/// next to a seed row takes the or of its and its two neighbours' words,
+/// spread one column each way, as the set of its cells to sum (whole words
+/// at a time: marking each seed's 3 x 3 cells, one read-modify-write of a
+/// word per seed and row, often the same word, measured 0.46 ms against
+/// 0.38 with 600 discs in 1024 x 1024, the same with 150), so
+/// that each cell is summed once and the candidates come in raster order,
 /// which a counting sort by sum keeps for ties.
 #[allow(clippy::too_many_arguments)]
 fn find_peaks_seeded(
@@ -890,57 +893,57 @@ fn find_peaks_seeded(
 ) -> Vec<Peak> {
     // (sum, index), found in raster order
     let mut cands: Vec<(u32, usize)> = Vec::new();
-    // the seeds' columns bucketed by row (a counting sort; their order
-    // within a row does not matter), and the rows with seeds as (row, first,
-    // end) in `col` (cell numbers fit u32, and a 32-bit division is the faster)
+    if w == 0 || h == 0 {
+        return Vec::new();
+    }
+    // the seeds as bits of a frame-sized map (a thread's, all 0 between
+    // calls), and which rows hold any (cell numbers fit u32, and a 32-bit
+    // division is the faster)
+    let wpr = w.div_ceil(64);
+    thread_local! {
+        static SEED_BITS: std::cell::RefCell<Vec<u64>> = const { std::cell::RefCell::new(Vec::new()) };
+    }
+    let mut sb = SEED_BITS.with(|b| b.take());
+    if sb.len() < h * wpr {
+        sb.resize(h * wpr, 0);
+    }
     let w32 = w as u32;
-    let rows: Vec<u32> = seeds.iter().map(|&i| i / w32).collect();
-    let mut start = vec![0usize; h + 1];
-    for &r in &rows {
-        start[r as usize + 1] += 1;
+    let mut has = vec![false; h];
+    for &i in seeds {
+        let (r, c) = ((i / w32) as usize, (i % w32) as usize);
+        sb[r * wpr + c / 64] |= 1 << (c % 64);
+        has[r] = true;
     }
-    for r in 0..h {
-        start[r + 1] += start[r];
-    }
-    let mut fill = start.clone();
-    let mut col = vec![0u32; seeds.len()];
-    for (&i, &r) in seeds.iter().zip(&rows) {
-        col[fill[r as usize]] = i - r * w32;
-        fill[r as usize] += 1;
-    }
-    let groups: Vec<(usize, usize, usize)> = (0..h)
-        .filter(|&r| start[r + 1] > start[r])
-        .map(|r| (r, start[r], start[r + 1]))
-        .collect();
-    // one word more than the columns need: a neighbourhood's bits spill
-    // into the next word without a test
-    let mut cols = vec![0u64; w.div_ceil(64) + 1];
-    // first group whose row can reach the current row, first row not done
-    let (mut g0, mut next_row) = (0usize, 0usize);
-    for gi in 0..groups.len() {
-        let r = groups[gi].0;
+    // each row next to a seed row, once, in order: the columns within one
+    // of a seed in it or the rows next to it (the seed rows' words or-ed,
+    // then spread one column each way, across words too), visited by their
+    // bits; `s` has a zero word at each end
+    let mut s = vec![0u64; wpr + 2];
+    // the last word's columns below w
+    let last_mask = !0u64 >> ((64 - w % 64) % 64);
+    let mut next_row = 0usize;
+    for r in (0..h).filter(|&r| has[r]) {
         for rr in r.saturating_sub(1).max(next_row)..=(r + 1).min(h - 1) {
-            while groups[g0].0 + 1 < rr {
-                g0 += 1;
+            let row = |q: usize| &sb[q * wpr..(q + 1) * wpr];
+            s[1..=wpr].copy_from_slice(row(rr));
+            if rr > 0 {
+                s[1..=wpr]
+                    .iter_mut()
+                    .zip(row(rr - 1))
+                    .for_each(|(a, b)| *a |= b);
             }
-            let (mut lo, mut hi) = (usize::MAX, 0);
-            let mut g = g0;
-            while g < groups.len() && groups[g].0 <= rr + 1 {
-                for &c in &col[groups[g].1..groups[g].2] {
-                    let c = c as usize;
-                    let (c0, c1) = (c.saturating_sub(1), (c + 1).min(w - 1));
-                    // the 1 to 3 bits of columns c0..=c1 at once
-                    let m = ((1u128 << (c1 - c0 + 1)) - 1) << (c0 % 64);
-                    let j = c0 / 64;
-                    cols[j] |= m as u64;
-                    cols[j + 1] |= (m >> 64) as u64;
-                    lo = lo.min(j);
-                    hi = hi.max(c1 / 64);
+            if rr + 1 < h {
+                s[1..=wpr]
+                    .iter_mut()
+                    .zip(row(rr + 1))
+                    .for_each(|(a, b)| *a |= b);
+            }
+            for j in 0..wpr {
+                let v = s[j + 1];
+                let mut m = v | (v << 1) | (v >> 1) | (s[j] >> 63) | (s[j + 2] << 63);
+                if j + 1 == wpr {
+                    m &= last_mask;
                 }
-                g += 1;
-            }
-            for (j, word) in cols.iter_mut().enumerate().take(hi + 1).skip(lo) {
-                let mut m = std::mem::take(word);
                 // room for every cell of the word; each written, kept if
                 // it reaches min_votes (no branch on the sum)
                 cands.reserve(m.count_ones() as usize);
@@ -948,11 +951,11 @@ fn find_peaks_seeded(
                 while m != 0 {
                     let cc = j * 64 + m.trailing_zeros() as usize;
                     m &= m - 1;
-                    let s = sum3_fast(acc, w, h, cc, rr);
+                    let sum = sum3_fast(acc, w, h, cc, rr);
                     // SAFETY: at most count_ones(word) cells written past
                     // the length, which the reserve made room for
-                    unsafe { out.add(len).write((s, rr * w + cc)) };
-                    len += (s >= min_votes) as usize;
+                    unsafe { out.add(len).write((sum, rr * w + cc)) };
+                    len += (sum >= min_votes) as usize;
                 }
                 // SAFETY: the cells up to len are written
                 unsafe { cands.set_len(len) };
@@ -960,6 +963,10 @@ fn find_peaks_seeded(
             next_row = rr + 1;
         }
     }
+    for (r, _) in has.iter().enumerate().filter(|p| *p.1) {
+        sb[r * wpr..(r + 1) * wpr].fill(0);
+    }
+    SEED_BITS.with(|b| b.replace(sb));
     // strongest first; ties by raster index so the order is deterministic
     // (and independent of the order of the seeds)
     debug_assert!(cands.windows(2).all(|p| p[0].1 < p[1].1));
