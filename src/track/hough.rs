@@ -1353,7 +1353,9 @@ fn coarse_circles_timed(
     // as fast as resetting only the cells voted in (that leaves the lines
     // the next frame votes in out of the cache, and the vote slower), and
     // faster than clearing it a few rows ahead of the votes as they go
-    // (0.27 ms clear and vote against 0.23, 150 discs)
+    // (0.27 ms clear and vote against 0.23, 150 discs) or at the end of the
+    // coarse stage while it is in the cache (the next frame's vote, after
+    // the refinement, then 0.24 ms against 0.19)
     thread_local! {
         static MAPS: std::cell::RefCell<Vec<u16>> = const { std::cell::RefCell::new(Vec::new()) };
     }
