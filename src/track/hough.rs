@@ -273,6 +273,30 @@ fn sobel_row<T: Level>(up: &[T], mid: &[T], dn: &[T], gx: &mut [i32], gy: &mut [
     }
 }
 
+/// The value of rank `k` (0-based, k < len) of `v`: the smallest t with
+/// more than k values <= t, found by bisection over 0..=`top` (every value
+/// is <= top), each step a count of the values <= t in a loop that
+/// vectorises (16-bit lanes). Faster than counting them in a table: the
+/// table's scattered increments are one dependent load and store a value.
+#[inline(always)]
+fn rank_by_bisection(v: &[u16], k: usize, top: u16) -> u16 {
+    let (mut lo, mut hi) = (0u16, top);
+    while lo < hi {
+        let t = lo + (hi - lo) / 2;
+        // in blocks whose counts fit the 16-bit lanes
+        let le: usize = v
+            .chunks(u16::MAX as usize)
+            .map(|c| c.iter().fold(0u16, |a, &x| a + (x <= t) as u16) as usize)
+            .sum();
+        if le > k {
+            hi = t;
+        } else {
+            lo = t + 1;
+        }
+    }
+    lo
+}
+
 /// Noise standard deviation of one raw Sobel component, from the median
 /// absolute horizontal gradient over every 16th row (the value of rank n/2
 /// of the n values, found by counting: they are small integers).
@@ -281,13 +305,21 @@ fn sobel_noise<T: Level>(px: &[T], w: usize, h: usize) -> f64 {
     if w < 3 || h < 3 {
         return 0.0;
     }
-    // |gx| <= 4 * max level; 8-bit levels count in a small table at once,
-    // in four interleaved tables (consecutive values that fall in one bin
-    // would otherwise wait for each other's count), summed at the end
-    const NB: usize = 4 * 255 + 1;
-    let mut hist4: Vec<u32> = vec![0; if T::NARROW { 4 * NB } else { 0 }];
+    // |gx| <= 4 * max level; 8-bit levels' |gx| are kept, all rows', for a
+    // bisection of their rank (see rank_by_bisection), in a buffer the
+    // thread reuses (some 10^5 values: no allocation and page faults a frame)
+    thread_local! {
+        static ABS: std::cell::RefCell<Vec<u16>> = const { std::cell::RefCell::new(Vec::new()) };
+    }
     let mut vals: Vec<i32> = Vec::new();
-    let mut row_abs: Vec<u16> = Vec::new();
+    let mut abs16: Vec<u16> = if T::NARROW {
+        let mut v = ABS.with(|b| b.take());
+        v.clear();
+        v.reserve((h - 2).div_ceil(16) * (w - 2));
+        v
+    } else {
+        Vec::new()
+    };
     let mut n = 0usize;
     let mut r = 1;
     while r + 1 < h {
@@ -311,29 +343,17 @@ fn sobel_noise<T: Level>(px: &[T], w: usize, h: usize) -> f64 {
         }
         if T::NARROW {
             // |gx| of the row in a loop that vectorises (inlined, so with
-            // the caller's AVX2), then counted
+            // the caller's AVX2)
             let n = w - 2;
-            row_abs.resize(n, 0);
+            let at = abs16.len();
+            abs16.resize(at + n, 0);
             let (u0, u2) = (&up[..n], &up[2..n + 2]);
             let (m0, m2) = (&mid[..n], &mid[2..n + 2]);
             let (d0, d2) = (&dn[..n], &dn[2..n + 2]);
-            for (k, o) in row_abs.iter_mut().enumerate() {
+            for (k, o) in abs16[at..].iter_mut().enumerate() {
                 let gx = (u2[k].i() + 2 * m2[k].i() + d2[k].i())
                     - (u0[k].i() + 2 * m0[k].i() + d0[k].i());
                 *o = gx.unsigned_abs() as u16;
-            }
-            let (h0, rest) = hist4.split_at_mut(NB);
-            let (h1, rest) = rest.split_at_mut(NB);
-            let (h2, h3) = rest.split_at_mut(NB);
-            let mut quads = row_abs.chunks_exact(4);
-            for q in &mut quads {
-                h0[q[0] as usize] += 1;
-                h1[q[1] as usize] += 1;
-                h2[q[2] as usize] += 1;
-                h3[q[3] as usize] += 1;
-            }
-            for &g in quads.remainder() {
-                h0[g as usize] += 1;
             }
         } else {
             for c in 1..w - 1 {
@@ -348,11 +368,12 @@ fn sobel_noise<T: Level>(px: &[T], w: usize, h: usize) -> f64 {
     if n == 0 {
         return 0.0;
     }
-    let hist: Vec<u32> = if T::NARROW {
-        (0..NB)
-            .map(|v| hist4[v] + hist4[NB + v] + hist4[2 * NB + v] + hist4[3 * NB + v])
-            .collect()
-    } else {
+    if T::NARROW {
+        let m = rank_by_bisection(&abs16, n / 2, 4 * 255);
+        ABS.with(|b| b.replace(abs16));
+        return m as f64 / 0.6745;
+    }
+    let hist: Vec<u32> = {
         let top = vals.iter().copied().max().unwrap_or(0) as usize;
         let mut hist = vec![0u32; top + 1];
         for &v in &vals {
@@ -486,6 +507,10 @@ fn edge_map_u8_body(px: &[u8], w: usize, h: usize, thr_raw: f64) -> EdgeMap {
 /// buffer and its mask bits to a row bit set (stores without branches), then
 /// the set bits are visited by their trailing zeros and written as edges.
 /// The same integers as [`edge_map_typed`], so the same edges in the same order.
+/// (Tried and slower: even and odd columns from one 32-byte load by a mask
+/// and a shift instead of the zero-extending loads, 0.41 against 0.38 ms a
+/// 1024 x 1024 frame; listing each mask word's bits 8 at a time without a
+/// branch before writing the edges, 0.43 against 0.39 ms.)
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn edge_map_u8_avx2(px: &[u8], w: usize, h: usize, thr_raw: f64) -> EdgeMap {
@@ -785,6 +810,7 @@ fn vote_body(
                 let i = iy as u32 * w as u32 + ix as u32;
                 cell[k] = if inside { i } else { OUT };
             }
+            // (a branch-free push of the rare seeds measured no faster)
             for &i in &cell[..n] {
                 if i != OUT {
                     let i = i as usize;
@@ -847,10 +873,13 @@ fn sum3_fast(acc: &[u16], w: usize, h: usize, c: usize, r: usize) -> u32 {
 /// thinned by non-maximum suppression. `seeds` lists the cells holding at
 /// least [`seed_votes`] (any order): only their neighbourhoods can hold a
 /// candidate, so only they are visited (exact, and cheap because votes are
-/// concentrated). The seeds are bucketed by row, and the cells of each row
-/// around the seeds of that row and the two next to it are marked in a bit
-/// set of the row's columns, so that each cell is summed once (no
-/// frame-sized map of cells seen) and the candidates come in raster order,
+/// concentrated). The seeds are marked in a bit map of the frame; each row
+/// next to a seed row takes the or of its and its two neighbours' words,
+/// spread one column each way, as the set of its cells to sum (whole words
+/// at a time: marking each seed's 3 x 3 cells, one read-modify-write of a
+/// word per seed and row, often the same word, measured 0.46 ms against
+/// 0.38 with 600 discs in 1024 x 1024, the same with 150), so
+/// that each cell is summed once and the candidates come in raster order,
 /// which a counting sort by sum keeps for ties.
 #[allow(clippy::too_many_arguments)]
 fn find_peaks_seeded(
@@ -864,69 +893,80 @@ fn find_peaks_seeded(
 ) -> Vec<Peak> {
     // (sum, index), found in raster order
     let mut cands: Vec<(u32, usize)> = Vec::new();
-    // the seeds' columns bucketed by row (a counting sort; their order
-    // within a row does not matter), and the rows with seeds as (row, first,
-    // end) in `col` (cell numbers fit u32, and a 32-bit division is the faster)
+    if w == 0 || h == 0 {
+        return Vec::new();
+    }
+    // the seeds as bits of a frame-sized map (a thread's, all 0 between
+    // calls), and which rows hold any (cell numbers fit u32, and a 32-bit
+    // division is the faster)
+    let wpr = w.div_ceil(64);
+    thread_local! {
+        static SEED_BITS: std::cell::RefCell<Vec<u64>> = const { std::cell::RefCell::new(Vec::new()) };
+    }
+    let mut sb = SEED_BITS.with(|b| b.take());
+    if sb.len() < h * wpr {
+        sb.resize(h * wpr, 0);
+    }
     let w32 = w as u32;
-    let rows: Vec<u32> = seeds.iter().map(|&i| i / w32).collect();
-    let mut start = vec![0usize; h + 1];
-    for &r in &rows {
-        start[r as usize + 1] += 1;
+    let mut has = vec![false; h];
+    for &i in seeds {
+        let (r, c) = ((i / w32) as usize, (i % w32) as usize);
+        sb[r * wpr + c / 64] |= 1 << (c % 64);
+        has[r] = true;
     }
-    for r in 0..h {
-        start[r + 1] += start[r];
-    }
-    let mut fill = start.clone();
-    let mut col = vec![0u32; seeds.len()];
-    for (&i, &r) in seeds.iter().zip(&rows) {
-        col[fill[r as usize]] = i - r * w32;
-        fill[r as usize] += 1;
-    }
-    let groups: Vec<(usize, usize, usize)> = (0..h)
-        .filter(|&r| start[r + 1] > start[r])
-        .map(|r| (r, start[r], start[r + 1]))
-        .collect();
-    let mut cols = vec![0u64; w.div_ceil(64)];
-    // first group whose row can reach the current row, first row not done
-    let (mut g0, mut next_row) = (0usize, 0usize);
-    for gi in 0..groups.len() {
-        let r = groups[gi].0;
+    // each row next to a seed row, once, in order: the columns within one
+    // of a seed in it or the rows next to it (the seed rows' words or-ed,
+    // then spread one column each way, across words too), visited by their
+    // bits; `s` has a zero word at each end
+    let mut s = vec![0u64; wpr + 2];
+    // the last word's columns below w
+    let last_mask = !0u64 >> ((64 - w % 64) % 64);
+    let mut next_row = 0usize;
+    for r in (0..h).filter(|&r| has[r]) {
         for rr in r.saturating_sub(1).max(next_row)..=(r + 1).min(h - 1) {
-            while groups[g0].0 + 1 < rr {
-                g0 += 1;
+            let row = |q: usize| &sb[q * wpr..(q + 1) * wpr];
+            s[1..=wpr].copy_from_slice(row(rr));
+            if rr > 0 {
+                s[1..=wpr]
+                    .iter_mut()
+                    .zip(row(rr - 1))
+                    .for_each(|(a, b)| *a |= b);
             }
-            let (mut lo, mut hi) = (usize::MAX, 0);
-            let mut g = g0;
-            while g < groups.len() && groups[g].0 <= rr + 1 {
-                for &c in &col[groups[g].1..groups[g].2] {
-                    let c = c as usize;
-                    let (c0, c1) = (c.saturating_sub(1), (c + 1).min(w - 1));
-                    // the 1 to 3 bits of columns c0..=c1 at once
-                    let m = (1u64 << (c1 - c0 + 1)) - 1;
-                    let (j, s) = (c0 / 64, c0 % 64);
-                    cols[j] |= m << s;
-                    if s + (c1 - c0 + 1) > 64 {
-                        cols[j + 1] |= m >> (64 - s);
-                    }
-                    lo = lo.min(j);
-                    hi = hi.max(c1 / 64);
+            if rr + 1 < h {
+                s[1..=wpr]
+                    .iter_mut()
+                    .zip(row(rr + 1))
+                    .for_each(|(a, b)| *a |= b);
+            }
+            for j in 0..wpr {
+                let v = s[j + 1];
+                let mut m = v | (v << 1) | (v >> 1) | (s[j] >> 63) | (s[j + 2] << 63);
+                if j + 1 == wpr {
+                    m &= last_mask;
                 }
-                g += 1;
-            }
-            for (j, word) in cols.iter_mut().enumerate().take(hi + 1).skip(lo) {
-                let mut m = std::mem::take(word);
+                // room for every cell of the word; each written, kept if
+                // it reaches min_votes (no branch on the sum)
+                cands.reserve(m.count_ones() as usize);
+                let (out, mut len) = (cands.as_mut_ptr(), cands.len());
                 while m != 0 {
                     let cc = j * 64 + m.trailing_zeros() as usize;
                     m &= m - 1;
-                    let s = sum3_fast(acc, w, h, cc, rr);
-                    if s >= min_votes {
-                        cands.push((s, rr * w + cc));
-                    }
+                    let sum = sum3_fast(acc, w, h, cc, rr);
+                    // SAFETY: at most count_ones(word) cells written past
+                    // the length, which the reserve made room for
+                    unsafe { out.add(len).write((sum, rr * w + cc)) };
+                    len += (sum >= min_votes) as usize;
                 }
+                // SAFETY: the cells up to len are written
+                unsafe { cands.set_len(len) };
             }
             next_row = rr + 1;
         }
     }
+    for (r, _) in has.iter().enumerate().filter(|p| *p.1) {
+        sb[r * wpr..(r + 1) * wpr].fill(0);
+    }
+    SEED_BITS.with(|b| b.replace(sb));
     // strongest first; ties by raster index so the order is deterministic
     // (and independent of the order of the seeds)
     debug_assert!(cands.windows(2).all(|p| p[0].1 < p[1].1));
@@ -956,59 +996,93 @@ fn find_peaks_seeded(
     nms(cands, w, min_dist, polarity)
 }
 
-/// [`nms_hashed`], with the accepted peaks in a flat grid of `min_dist`
-/// cells (a head per cell, a chain through the peaks) where that grid is
-/// small, as it is unless `min_dist` is tiny against the frame: no hashing.
-/// The same candidates are tested against the same accepted peaks in the
-/// same order, so the result is the same.
+/// [`nms_hashed`] with one bit per cell: each accepted peak marks every cell
+/// closer than `min_dist` in a bit map of the frame (row spans, whole words
+/// at a time), so that a candidate's test is one bit (no search of the
+/// accepted peaks, whose varying count made the search's branches
+/// unpredictable). Exactly the same test: the offsets between cells are whole
+/// numbers, so `dx^2 + dy^2` in f64 is exact, and a cell is marked iff some
+/// accepted peak passes the distance test of [`nms_hashed`]; the candidates
+/// are taken in the same order, so the result is the same. (A negative
+/// `min_dist`, which the options do not forbid, goes to [`nms_hashed`],
+/// whose cells of at least 1 px then see less than the squared distance.)
 fn nms(cands: Vec<(u32, usize)>, w: usize, min_dist: f64, polarity: Polarity) -> Vec<Peak> {
-    let cell = min_dist.max(1.0);
-    let rows = cands.iter().map(|c| c.1).max().unwrap_or(0) / w.max(1) + 1;
-    // cells, with a border of one all round so the 3x3 look-up needs no checks
-    let gw = (w as f64 / cell) as usize + 3;
-    let gh = (rows as f64 / cell) as usize + 3;
-    if w == 0 || gw.saturating_mul(gh) > 1 << 16 {
+    if w == 0 || cands.is_empty() || min_dist < 0.0 {
         return nms_hashed(cands, w, min_dist, polarity);
     }
-    const NONE: u32 = u32::MAX;
-    // each column's and row's grid cell + 1 (the same division as per
-    // candidate, once per column and row)
-    let colcell: Vec<usize> = (0..w).map(|x| (x as f64 / cell) as usize + 1).collect();
-    let rowcell: Vec<usize> = (0..rows).map(|y| (y as f64 / cell) as usize + 1).collect();
-    let mut head = vec![NONE; gw * gh];
-    let mut next: Vec<u32> = Vec::new();
-    let mut out: Vec<Peak> = Vec::new();
     let d2 = min_dist * min_dist;
-    for (s, i) in cands {
-        let (ix, iy) = (i % w, i / w);
-        let (x, y) = (ix as f64, iy as f64);
-        let (gx, gy) = (colcell[ix], rowcell[iy]);
-        let mut free = true;
-        'outer: for by in gy - 1..=gy + 1 {
-            for bx in gx - 1..=gx + 1 {
-                let mut k = head[by * gw + bx];
-                while k != NONE {
-                    let p = &out[k as usize];
-                    if (p.x - x).powi(2) + (p.y - y).powi(2) < d2 {
-                        free = false;
-                        break 'outer;
-                    }
-                    k = next[k as usize];
-                }
+    let rows = cands.iter().map(|c| c.1).max().unwrap_or(0) / w + 1;
+    let near = |dx: usize, dy: usize| (dx as f64) * (dx as f64) + (dy as f64) * (dy as f64) < d2;
+    // half[dy]: the largest |dx| of a marked cell dy rows from a peak (a row
+    // is marked while its dx = 0 cell is; none when d2 <= 0 or NaN)
+    let mut half: Vec<usize> = Vec::new();
+    let mut m = ((d2.sqrt().ceil().max(0.0) as usize).saturating_add(1)).min(w - 1);
+    let mut dy = 0;
+    while dy < rows && near(0, dy) {
+        while m > 0 && !near(m, dy) {
+            m -= 1;
+        }
+        half.push(m);
+        dy += 1;
+    }
+    // words per row, with a spare one at the end: a span's bits spill into
+    // the next word without a test
+    let wpr = w.div_ceil(64) + 1;
+    thread_local! {
+        /// The suppression bit map, all 0 between calls (each call clears
+        /// the rows it marked), reused so that it is not allocated per frame.
+        static MARKS: std::cell::RefCell<Vec<u64>> = const { std::cell::RefCell::new(Vec::new()) };
+    }
+    let mut marks = MARKS.with(|b| b.take());
+    if marks.len() < rows * wpr {
+        marks.resize(rows * wpr, 0);
+    }
+    /// Sets the bits a..=b of a row.
+    #[inline(always)]
+    fn set_span(row: &mut [u64], a: usize, b: usize) {
+        let (j, n) = (a / 64, b - a + 1);
+        if n <= 64 {
+            let m = ((1u128 << n) - 1) << (a % 64);
+            row[j] |= m as u64;
+            row[j + 1] |= (m >> 64) as u64;
+        } else {
+            for c in a..=b {
+                row[c / 64] |= 1 << (c % 64);
             }
         }
-        if free {
-            let c = gy * gw + gx;
-            next.push(head[c]);
-            head[c] = out.len() as u32;
-            out.push(Peak {
-                x,
-                y,
-                votes: s,
-                polarity,
-            });
-        }
     }
+    let (mut r_lo, mut r_hi) = (rows, 0);
+    let mut out: Vec<Peak> = Vec::new();
+    for (s, i) in cands {
+        let (x, y) = (i % w, i / w);
+        if marks[y * wpr + x / 64] >> (x % 64) & 1 != 0 {
+            continue;
+        }
+        for (dy, &m) in half.iter().enumerate() {
+            let (a, b) = (x.saturating_sub(m), (x + m).min(w - 1));
+            if dy <= y {
+                let r = (y - dy) * wpr;
+                set_span(&mut marks[r..r + wpr], a, b);
+            }
+            if dy > 0 && y + dy < rows {
+                let r = (y + dy) * wpr;
+                set_span(&mut marks[r..r + wpr], a, b);
+            }
+        }
+        r_lo = r_lo.min(y.saturating_sub(half.len()));
+        r_hi = r_hi.max((y + half.len()).min(rows));
+        out.push(Peak {
+            x: x as f64,
+            y: y as f64,
+            votes: s,
+            polarity,
+        });
+    }
+    if r_lo < r_hi {
+        marks[r_lo * wpr..r_hi * wpr].fill(0);
+    }
+    debug_assert!(marks.iter().all(|&v| v == 0));
+    MARKS.with(|b| b.replace(marks));
     out
 }
 
@@ -1277,7 +1351,11 @@ fn coarse_circles_timed(
     // the vote map is reused across the frames a thread measures
     // (allocating it afresh costs page faults). Clearing it whole measured
     // as fast as resetting only the cells voted in (that leaves the lines
-    // the next frame votes in out of the cache, and the vote slower)
+    // the next frame votes in out of the cache, and the vote slower), and
+    // faster than clearing it a few rows ahead of the votes as they go
+    // (0.27 ms clear and vote against 0.23, 150 discs) or at the end of the
+    // coarse stage while it is in the cache (the next frame's vote, after
+    // the refinement, then 0.24 ms against 0.19)
     thread_local! {
         static MAPS: std::cell::RefCell<Vec<u16>> = const { std::cell::RefCell::new(Vec::new()) };
     }
@@ -2474,6 +2552,34 @@ mod tests {
         }
     }
 
+    /// The bisection's rank value is the sorted values' element of that
+    /// rank, for every rank of small lists and some of one longer than a
+    /// 16-bit count block, with ties, all equal and the extremes.
+    #[test]
+    fn rank_by_bisection_equals_sorted() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(19);
+        for (n, top) in [
+            (1usize, 1020u16),
+            (2, 1020),
+            (7, 3),
+            (50, 1020),
+            (70_000, 1020),
+            (70_000, 0),
+        ] {
+            let v: Vec<u16> = (0..n).map(|_| rng.random_range(0..=top)).collect();
+            let mut s = v.clone();
+            s.sort_unstable();
+            let ks: Vec<usize> = if n <= 50 {
+                (0..n).collect()
+            } else {
+                vec![0, 1, n / 2, n / 2 + 1, n - 2, n - 1]
+            };
+            for k in ks {
+                assert_eq!(rank_by_bisection(&v, k, 1020), s[k], "n {n} k {k}");
+            }
+        }
+    }
+
     /// The vote centroid in integer sums equals the floating one bit for
     /// bit, at the borders too and with radii that are and are not whole.
     #[test]
@@ -2522,6 +2628,64 @@ mod tests {
         }
         cands.sort_by(|a, b| b.0.cmp(&a.0).then(a.1.cmp(&b.1)));
         nms_hashed(cands, w, md, Polarity::Dark)
+    }
+
+    /// The bit-map suppression keeps exactly the peaks of the grid-hashed
+    /// one, for suppression distances small and large, whole and not, zero,
+    /// negative (its square counts), infinite and NaN, on candidates that
+    /// crowd together, spread out and touch the frame's edges, with ties.
+    #[test]
+    fn marked_nms_equals_hashed() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(17);
+        for (w, h) in [
+            (1usize, 1usize),
+            (1, 40),
+            (40, 1),
+            (63, 5),
+            (64, 64),
+            (65, 70),
+            (300, 200),
+        ] {
+            for trial in 0..12 {
+                let n = rng.random_range(0..400);
+                let cluster = trial % 3 == 0;
+                let (cx, cy) = (rng.random_range(0..w), rng.random_range(0..h));
+                let mut cands: Vec<(u32, usize)> = (0..n)
+                    .map(|_| {
+                        let (x, y) = if cluster {
+                            (
+                                (cx + rng.random_range(0..9)).saturating_sub(4).min(w - 1),
+                                (cy + rng.random_range(0..9)).saturating_sub(4).min(h - 1),
+                            )
+                        } else {
+                            (rng.random_range(0..w), rng.random_range(0..h))
+                        };
+                        (rng.random_range(3..40u32), y * w + x)
+                    })
+                    .collect();
+                cands.sort_by(|a, b| b.0.cmp(&a.0).then(a.1.cmp(&b.1)));
+                cands.dedup_by_key(|c| c.1);
+                for md in [
+                    0.0,
+                    -3.0,
+                    0.5,
+                    1.0,
+                    1.5,
+                    2.0,
+                    4.0,
+                    7.3,
+                    11.25,
+                    64.0,
+                    1e9,
+                    f64::INFINITY,
+                    f64::NAN,
+                ] {
+                    let fast = nms(cands.clone(), w, md, Polarity::Bright);
+                    let slow = nms_hashed(cands.clone(), w, md, Polarity::Bright);
+                    assert_eq!(fast, slow, "{w}x{h} trial {trial} md {md}");
+                }
+            }
+        }
     }
 
     /// The seeded peak finder (seeds sorted into rows, a bit set of columns
