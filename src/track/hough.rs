@@ -1620,8 +1620,7 @@ pub(crate) fn refine_all_reference(
 }
 
 /// A mask whose disc has moved by less than this (centre distance plus
-/// radius change, px) from pass 1 to pass 2 counts as the same. Such a move
-/// shifts the mask's edge across about a pixel of the fitted annulus. Skipping
+/// radius change, px) from pass 1 to pass 2 counts as the same. Skipping
 /// those refits left the centre RMS of clean, blurred and hard (touching)
 /// frames the same to 0.0001 px and pile recall the same (0.9021), and cut
 /// pass 2 of packed frames (600 discs per MPx) from 5.5 to 1.8 ms.
@@ -1819,10 +1818,16 @@ pub(crate) const STOP_STEP_PX: f64 = 2e-3;
 /// recall 0.9010 -> 0.9018; the refinement's instructions -6.5 %.
 pub(crate) const STOP_NEXT_PX: f64 = 1e-3;
 
+/// The prediction assumes each step at least this fraction of the one
+/// before (the ratio measured on clean frames is about 0.12), so that one
+/// large first step (far from the answer, or cut to a quarter radius)
+/// cannot make the second look nearly converged.
+pub(crate) const MIN_STEP_RATIO: f64 = 0.1;
+
 /// Whether the disc fit has converged after iteration `iter`, whose step
 /// was `step` and the one before `prev` (px; infinite before the first).
 pub(crate) fn converged(iter: usize, step: f64, prev: f64) -> bool {
-    iter >= 1 && (step < STOP_STEP_PX || step * step < STOP_NEXT_PX * prev)
+    iter >= 1 && (step < STOP_STEP_PX || step * (step / prev).max(MIN_STEP_RATIO) < STOP_NEXT_PX)
 }
 
 /// Standard errors an octant's contrast must exceed to count as standing
@@ -1913,7 +1918,7 @@ pub(crate) fn octant(dx: f64, dy: f64) -> usize {
 /// less B (0 for an octant with fewer than [`MIN_SIDE_PX`] pixels there).
 /// `None` if a ring is empty. (Levels and backgrounds enter the model
 /// linearly, so they only start the fit. With an inner ring r - 4.5 ..=
-/// r - 1.5, twice the pixels, the centre RMS was the same in clean and hard
+/// r - 1.5, nearly twice the pixels, the centre RMS was the same in clean and hard
 /// frames (0.0082, 0.0552 px), 0.0281 instead of 0.0282 px with 8 px blur,
 /// and pile recall 0.9018 instead of 0.9021.)
 pub(crate) fn start_levels_reference(

@@ -45,7 +45,8 @@ const FAR: f32 = 1.0e4;
 /// Buffers reused across the discs of one frame. The gathered pixels are
 /// stored as offsets (x - x0, y - y0) from the point (x0, y0) they were
 /// gathered around, levels and octants (see [`octant`]); once sorted, each
-/// octant's pixels are one segment padded to a multiple of [`LANES`].
+/// octant's pixels are one segment padded to a multiple of [`LANES`] (and
+/// `oct`, not reordered, is stale: each sort must follow a gathering).
 #[derive(Default)]
 struct Scratch {
     xs: Vec<f32>,
@@ -88,8 +89,8 @@ struct Scratch {
 /// about 2.6 px on sharp edges, and the starting levels' rings within 3 px
 /// (their bins, up to 3.25 px, are read, but only pixels in a ring count);
 /// the rest (a third of the annulus) is gathered only when an iteration
-/// reaches beyond the core. The same result, with fewer pixels gathered and
-/// sorted.
+/// reaches beyond the core. The same pixels with weight (their f32 sums in
+/// another order), with fewer pixels gathered and sorted.
 const CORE_PX: f64 = 3.0;
 
 /// Width of the ring-distance bins of [`Scratch::sort_by_ring`] (px).
@@ -120,6 +121,7 @@ impl Scratch {
     #[inline(always)]
     fn sort_by_ring_body(&mut self, r: f64) {
         let n = self.xs.len();
+        debug_assert_eq!(self.oct.len(), n, "a sort must follow a gathering");
         // f32 bins (a branch-free loop that vectorises); their rounding, about
         // 1e-6 px, is covered by the allowance of the prefix bound
         let (rf, inv_bin) = (r as f32, (1.0 / RING_BIN_PX) as f32);
@@ -239,15 +241,25 @@ impl Scratch {
     /// same `r`: the reference's `start_levels_reference` in `hough.rs`. Only
     /// the ring-distance bins that can hold ring pixels are visited (those of
     /// 1.25 <= t < 3.25 px, a margin of a bin around the rings covering the
-    /// bins' f32 rounding), each pixel tested exactly as the reference does.
+    /// bins' f32 rounding; down to t = r - 0.25 for r < 1.5, whose inner
+    /// ring is the centre), each pixel tested as the reference does (on its
+    /// f32 offsets).
     #[inline(always)]
     fn start_levels(&mut self, r: f64) -> Option<(f64, f64, [f64; OCTANTS])> {
         let (o_lo, o_hi) = ((r + 1.5).powi(2), (r + 3.0).powi(2));
         let (i_lo, i_hi) = ((r - 3.0).max(0.0).powi(2), (r - 1.5).max(0.0).powi(2));
         // the bins of t in [1.25, 3.25): the rings are 1.5 <= t <= 3 outside
         // and inside
-        let (b_lo, b_hi) = ((1.25 / RING_BIN_PX) as usize, (3.25 / RING_BIN_PX) as usize);
-        let span = |o: usize| self.ring_end[o][b_lo - 1]..self.ring_end[o][b_hi - 1];
+        let b_lo = ((r - 0.25).clamp(0.0, 1.25) / RING_BIN_PX) as usize;
+        let b_hi = (3.25 / RING_BIN_PX) as usize;
+        let span = |o: usize| {
+            let from = if b_lo == 0 {
+                self.seg[o]
+            } else {
+                self.ring_end[o][b_lo - 1]
+            };
+            from..self.ring_end[o][b_hi - 1]
+        };
         // each pixel's ring: 1 outer, 2 inner, 0 neither (the rings are disjoint)
         let class = |x: f32, y: f32| {
             let (x, y) = (x as f64, y as f64);
@@ -1292,9 +1304,23 @@ fn refine_disc_body(
     // an iteration's pixels reach beyond it
     let margin = 2.0;
     let band0 = 1.5 + wr;
-    const { assert!(CORE_PX < 2.5 + 2.0) };
-    gather(frame, cx, cy, r - CORE_PX, r + CORE_PX, neigh, sc);
-    let mut core = true;
+    // (the core holds the outer starting ring, to r + 3)
+    const { assert!(CORE_PX >= 3.0 && CORE_PX < 2.5 + 2.0) };
+    // a refit whose band is already wider than the core gathers it all
+    let mut core = warm.is_none_or(|w| 1.5 + w.wr + 0.01 <= CORE_PX);
+    if core {
+        gather(frame, cx, cy, r - CORE_PX, r + CORE_PX, neigh, sc);
+    } else {
+        gather(
+            frame,
+            cx,
+            cy,
+            r - band0 - margin,
+            r + band0 + margin,
+            neigh,
+            sc,
+        );
+    }
     // initial levels: medians outside and inside the rim, or those a refit
     // starts from (the first gathering is that of an edge width of 1 px
     // either way)
@@ -1739,7 +1765,12 @@ mod tests {
                 refp.push((x as f64, y as f64, *sc.vs.last().unwrap() as f64));
                 oct.push(octant(x as f64, y as f64));
             }
-            let r = rng.random_range(3.0..15.0);
+            // (down to radii whose inner ring is the centre alone)
+            let r = if case % 4 == 0 {
+                rng.random_range(0.3..3.0)
+            } else {
+                rng.random_range(3.0..15.0)
+            };
             sc.sort_by_ring(r);
             sc.u8_levels = false;
             let slow = sc.start_levels(r);
@@ -1903,9 +1934,11 @@ mod tests {
             );
             // the f32 sums differ from the f64 ones in the last digits, which
             // can tip a decision at a threshold (an octant's contrast sign, a
-            // neighbour's order in depth, a last step just at the stopping
-            // size) one way or the other: at most 1 % of the discs (one in a
-            // case of fewer than 100), moved by less than 0.02 px
+            // neighbour's order in depth, a last step or a predicted next one
+            // just at the stopping size, a neighbour's move just at the
+            // settled size of pass 2) one way or the other: at most 1 % of the
+            // discs (one in a case of fewer than 100), moved by less than
+            // 0.02 px
             assert!(
                 apart <= (slow.len() / 100).max(1),
                 "case {k}: {apart} apart"
