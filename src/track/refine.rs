@@ -769,14 +769,26 @@ fn gather(
             neigh: &[(f64, f64, f64)],
             sc: &mut Scratch,
         ) {
-            match &frame.pixels {
-                Pixels::U8(p) => gather_typed(p, frame, cx, cy, lo, hi, neigh, sc),
-                Pixels::U16(p) => gather_typed(p, frame, cx, cy, lo, hi, neigh, sc),
-            }
+            gather_body(frame, cx, cy, lo, hi, neigh, sc)
         }
         // SAFETY: the CPU has AVX2
         return unsafe { avx2(frame, cx, cy, lo, hi, neigh, sc) };
     }
+    gather_body(frame, cx, cy, lo, hi, neigh, sc)
+}
+
+/// [`gather`], compiled with and without AVX2: [`gather_typed`] for the
+/// frame's pixel type.
+#[inline(always)]
+fn gather_body(
+    frame: &GrayFrame,
+    cx: f64,
+    cy: f64,
+    lo: f64,
+    hi: f64,
+    neigh: &[(f64, f64, f64)],
+    sc: &mut Scratch,
+) {
     match &frame.pixels {
         Pixels::U8(p) => gather_typed(p, frame, cx, cy, lo, hi, neigh, sc),
         Pixels::U16(p) => gather_typed(p, frame, cx, cy, lo, hi, neigh, sc),
