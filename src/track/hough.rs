@@ -1780,6 +1780,21 @@ pub(crate) struct FitLevels {
 /// the octant's own deviation.
 pub(crate) const OCTANTS: usize = 8;
 
+/// Step of the grid that the point a disc fit's pixels are first gathered
+/// around is rounded to (its centre and radius, px). The fit itself starts
+/// from the unrounded values; the rounding (at most 0.125 px, against the
+/// coarse stage's 0.2-0.4 px error) makes the first annulus one of 16
+/// shapes per radius step, so that the fast path takes its pixels' offsets,
+/// octants and order from a cache instead of finding and sorting them.
+pub(crate) const GATHER_STEP_PX: f64 = 0.25;
+
+/// The gathering point of a fit that starts at (cx, cy) with radius r:
+/// each rounded to [`GATHER_STEP_PX`] (the radius to at least one step).
+pub(crate) fn gathering_point(cx: f64, cy: f64, r: f64) -> (f64, f64, f64) {
+    let q = |v: f64| (v / GATHER_STEP_PX).round() * GATHER_STEP_PX;
+    (q(cx), q(cy), q(r).max(GATHER_STEP_PX))
+}
+
 /// Octants an accepted disc must stand out in: three eighths of its rim
 /// (a bead half hidden by others, or against a wall of its own shade over part
 /// of its rim, keeps about half).
@@ -1988,15 +2003,17 @@ fn refine_disc_reference(
     // 0.020 px with the whole band, 1200 discs)
     let margin = 2.0;
     let gather_band = |r: f64, wr: f64| (r - 1.5 - wr - margin, r + 1.5 + wr + margin);
-    let mut gathered_at = (cx, cy, r);
+    let (gx, gy, gr) = gathering_point(cx, cy, r);
+    let mut gathered_at = (gx, gy, gr);
     let regather = |px: &mut Vec<(f64, f64, f64)>, oct: &mut Vec<usize>, cx, cy, r, wr| {
         let (lo, hi) = gather_band(r, wr);
         gather_reference(frame, cx, cy, lo, hi, neigh, px);
         oct.clear();
         oct.extend(px.iter().map(|p| octant(p.0 - cx, p.1 - cy)));
     };
-    // the first gathering is that of an edge width of 1 px, also on a refit
-    regather(&mut px, &mut oct, cx, cy, r, wr);
+    // the first gathering is that of an edge width of 1 px, also on a refit,
+    // around the gathering point
+    regather(&mut px, &mut oct, gx, gy, gr, wr);
     // initial levels: medians outside and inside the rim, or those a refit
     // starts from
     let (mut bg, mut level, mut dev) = match warm {
@@ -2004,7 +2021,7 @@ fn refine_disc_reference(
             wr = w.wr;
             (w.bg, w.level, w.dev)
         }
-        None => start_levels_reference(&px, &oct, cx, cy, r)?,
+        None => start_levels_reference(&px, &oct, gx, gy, gr)?,
     };
     if (level - bg) * sign <= 0.0 {
         return None;

@@ -31,9 +31,9 @@
 
 use super::hough::CellMap;
 use super::hough::{
-    accept_fit, converged, dist2, has_avx2, masks_settled, median_of, octant, rank_value,
-    Detection, FitLevels, FrontCache, HoughOptions, OctantSums, StageClock, MIN_OCTANTS,
-    MIN_SIDE_PX, OCTANTS, OCTANT_PRIOR_PX, SCALE_ITERS,
+    accept_fit, converged, dist2, gathering_point, has_avx2, masks_settled, median_of, octant,
+    rank_value, Detection, FitLevels, FrontCache, HoughOptions, OctantSums, StageClock,
+    MIN_OCTANTS, MIN_SIDE_PX, OCTANTS, OCTANT_PRIOR_PX, SCALE_ITERS,
 };
 use crate::render::frames::{GrayFrame, Pixels, Polarity};
 
@@ -1320,15 +1320,17 @@ fn refine_disc_body(
     const { assert!(CORE_PX >= 3.0 && CORE_PX < 2.5 + 2.0) };
     // a refit whose band is already wider than the core gathers it all
     let mut core = warm.is_none_or(|w| 1.5 + w.wr + 0.01 <= CORE_PX);
+    // around the gathering point (the start, rounded)
+    let (gx, gy, gr) = gathering_point(cx, cy, r);
     if core {
-        gather(frame, cx, cy, r - CORE_PX, r + CORE_PX, neigh, sc);
+        gather(frame, gx, gy, gr - CORE_PX, gr + CORE_PX, neigh, sc);
     } else {
         gather(
             frame,
-            cx,
-            cy,
-            r - band0 - margin,
-            r + band0 + margin,
+            gx,
+            gy,
+            gr - band0 - margin,
+            gr + band0 + margin,
             neigh,
             sc,
         );
@@ -1336,15 +1338,15 @@ fn refine_disc_body(
     // initial levels: medians outside and inside the rim, or those a refit
     // starts from (the first gathering is that of an edge width of 1 px
     // either way)
-    sc.sort_by_ring(r);
+    sc.sort_by_ring(gr);
     let (mut bg, mut level, mut dev) = match warm {
         Some(w) => {
             wr = w.wr;
             (w.bg, w.level, w.dev)
         }
-        None => sc.start_levels(r)?,
+        None => sc.start_levels(gr)?,
     };
-    let mut at = (cx, cy, r);
+    let mut at = (gx, gy, gr);
     if (level - bg) * sign <= 0.0 {
         return None;
     }
