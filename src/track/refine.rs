@@ -33,7 +33,7 @@ use super::hough::CellMap;
 use super::hough::{
     accept_fit, converged, dist2, gathering_point, has_avx2, masks_settled, median_of, octant,
     rank_value, Detection, FitLevels, FrontCache, HoughOptions, OctantSums, StageClock,
-    MIN_OCTANTS, MIN_SIDE_PX, OCTANTS, OCTANT_PRIOR_PX, SCALE_ITERS,
+    GATHER_STEP_PX, MIN_OCTANTS, MIN_SIDE_PX, OCTANTS, OCTANT_PRIOR_PX, SCALE_ITERS,
 };
 use crate::render::frames::{GrayFrame, Pixels, Polarity};
 
@@ -81,6 +81,222 @@ struct Scratch {
     /// The column intervals the neighbours' masks cover on the current row
     /// (of [`gather`]).
     row_masks: Vec<(i64, i64)>,
+    /// The first annuli's shapes (of [`Scratch::gather_shaped`]), and which
+    /// gathered pixels no mask covers.
+    shapes: ShapeCache,
+    keep: Vec<u8>,
+}
+
+/// The radius up to which first annuli are taken from [`ShapeCache`] (px):
+/// a shape is found in a frame of at most 256 x 256 pixels, each level the
+/// pixel's index (< 2^16).
+const SHAPE_MAX_R_PX: f64 = 100.0;
+
+/// Gathered pixels the shapes of one [`ShapeCache`] may hold in all (about
+/// 12 bytes each), before it is emptied and filled anew.
+const SHAPE_CACHE_PX: usize = 1 << 19;
+
+/// One first annulus (the pixels of `gather` around a gathering point, for
+/// an edge width of 1 px, then sorted by `sort_by_ring`), without masks:
+/// the pixels' offsets from the gathering point, in sorted order and padded
+/// as the sort pads (`FAR`), each one's index offset in the frame from the
+/// pixel (floor(gx), floor(gy)), and the sort's segments and bin ends. The
+/// same for every gathering point with the same sub-pixel part and radius
+/// (see [`gathering_point`]) whose square the frame does not clip.
+struct Shape {
+    xs: Vec<f32>,
+    ys: Vec<f32>,
+    at: Vec<i32>,
+    /// The least and the greatest of `at`.
+    span: (i32, i32),
+    seg: [usize; OCTANTS],
+    ring_end: [[usize; RING_BINS]; OCTANTS],
+}
+
+/// The shapes found so far, by sub-pixel part and radius of the gathering
+/// point, for frames of one width (the index offsets depend on it). Kept
+/// per thread across calls ([`SHAPES`]): a video's discs take a few dozen.
+#[derive(Default)]
+struct ShapeCache {
+    width: usize,
+    map: std::collections::HashMap<u32, Shape>,
+    px: usize,
+}
+
+thread_local! {
+    /// This thread's [`ShapeCache`], lent to each [`refine_all_timed`].
+    static SHAPES: std::cell::RefCell<ShapeCache> = std::cell::RefCell::default();
+}
+
+impl Shape {
+    /// The shape of the gathering point (k + fx, k + fy, gr) with the
+    /// annulus gr -+ `half`, by [`gather`] and [`Scratch::sort_by_ring`]
+    /// themselves, in a frame whose levels are the pixels' indices.
+    fn find(fx: f64, fy: f64, gr: f64, half: f64, width: usize) -> Shape {
+        let k = (gr + half).ceil() as usize + 1;
+        let side = 2 * k + 3;
+        debug_assert!(side * side <= 1 << 16);
+        let index = GrayFrame {
+            width: side,
+            height: side,
+            pixels: Pixels::U16((0..side * side).map(|i| i as u16).collect()),
+        };
+        let (c, o) = ((k + 1) as f64, (k + 1) as i32);
+        let mut sc = Scratch::default();
+        gather(&index, c + fx, c + fy, gr - half, gr + half, &[], &mut sc);
+        sc.sort_by_ring(gr);
+        let at: Vec<i32> = sc
+            .xs
+            .iter()
+            .zip(&sc.vs)
+            .map(|(&x, &v)| {
+                if x == FAR {
+                    0
+                } else {
+                    let i = v as i32;
+                    let (col, row) = (i % side as i32, i / side as i32);
+                    (row - o) * width as i32 + (col - o)
+                }
+            })
+            .collect();
+        let span = at
+            .iter()
+            .fold((0, 0), |(lo, hi), &a| (a.min(lo), a.max(hi)));
+        Shape {
+            xs: sc.xs,
+            ys: sc.ys,
+            at,
+            span,
+            seg: sc.seg,
+            ring_end: sc.ring_end,
+        }
+    }
+}
+
+impl Scratch {
+    /// [`gather`] of the first annulus around the gathering point
+    /// (gx, gy, gr) (`half` = 1.5 + 1 + the margin), then
+    /// [`Self::sort_by_ring`] with `gr`: the same pixels in the same order,
+    /// their offsets and order taken from [`ShapeCache`] and only their
+    /// levels read, and the masked ones then removed (in order). Returns
+    /// false, having done nothing, where the frame clips the annulus's
+    /// square or the radius exceeds [`SHAPE_MAX_R_PX`]. (Inlined into
+    /// [`refine_disc`], so compiled with AVX2 where the CPU has it.)
+    #[inline(always)]
+    fn gather_shaped(
+        &mut self,
+        frame: &GrayFrame,
+        (gx, gy, gr): (f64, f64, f64),
+        half: f64,
+        neigh: &[(f64, f64, f64)],
+    ) -> bool {
+        if !(gx.is_finite() && gy.is_finite() && gr <= SHAPE_MAX_R_PX) {
+            return false;
+        }
+        // the square gather scans, within the frame (c0 is floor(gx) or one more)
+        let k = (gr + half).ceil() as i64 + 1;
+        let (x0, y0) = (gx.floor() as i64, gy.floor() as i64);
+        let (w, h) = (frame.width as i64, frame.height as i64);
+        if x0 - k < 0 || y0 - k < 0 || x0 + 1 + k >= w || y0 + 1 + k >= h {
+            return false;
+        }
+        let step = |v: f64| (v / GATHER_STEP_PX) as u32;
+        let (fx, fy) = (gx - x0 as f64, gy - y0 as f64);
+        let key = (step(gr) << 8) | (step(fx) << 4) | step(fy);
+        let cache = &mut self.shapes;
+        if cache.width != frame.width {
+            *cache = ShapeCache {
+                width: frame.width,
+                ..Default::default()
+            };
+        }
+        if !cache.map.contains_key(&key) {
+            let s = Shape::find(fx, fy, gr, half, frame.width);
+            if cache.px + s.xs.len() > SHAPE_CACHE_PX {
+                cache.map.clear();
+                cache.px = 0;
+            }
+            cache.px += s.xs.len();
+            cache.map.insert(key, s);
+        }
+        let s = &cache.map[&key];
+        let base = (y0 * w + x0) as isize;
+        // (the square within the frame: always true)
+        if base + (s.span.0 as isize) < 0 || base + s.span.1 as isize >= (w * h) as isize {
+            return false;
+        }
+        let n = s.xs.len();
+        self.xs.clear();
+        self.xs.extend_from_slice(&s.xs);
+        self.ys.clear();
+        self.ys.extend_from_slice(&s.ys);
+        self.vs.resize(n, 0.0);
+        // SAFETY: base + a is within base + span, so within the frame (above)
+        unsafe {
+            match &frame.pixels {
+                Pixels::U8(p) => read_levels(p, base, &s.at, &mut self.vs),
+                Pixels::U16(p) => read_levels(p, base, &s.at, &mut self.vs),
+            }
+        }
+        self.seg = s.seg;
+        self.ring_end = s.ring_end;
+        // the padding's levels are 0, as the sort's
+        for o in 0..OCTANTS {
+            let end = self.seg.get(o + 1).copied().unwrap_or(n);
+            self.vs[self.ring_end[o][RING_BINS - 1]..end].fill(0.0);
+        }
+        // a sort must follow a gathering (this one is sorted)
+        self.oct.clear();
+        if !neigh.is_empty() {
+            self.drop_masked(gx, gy, neigh);
+        }
+        true
+    }
+
+    /// Removes the sorted pixels that a neighbour's mask covers
+    /// (`masked`'s test on their frame coordinates, the gathering point
+    /// plus their offsets, exact), keeping the others' order, and pads each
+    /// octant's segment anew.
+    #[inline(always)]
+    fn drop_masked(&mut self, gx: f64, gy: f64, neigh: &[(f64, f64, f64)]) {
+        let n = self.xs.len();
+        self.keep.clear();
+        self.keep.resize(n, 1);
+        for &(nx, ny, nr) in neigh {
+            let t = (nr + 1.0).powi(2);
+            for ((k, &x), &y) in self.keep.iter_mut().zip(&self.xs).zip(&self.ys) {
+                let (c, rr) = (x as f64 + gx, y as f64 + gy);
+                *k &= ((c - nx).powi(2) + (rr - ny).powi(2) >= t) as u8;
+            }
+        }
+        let (xs, ys, vs, keep) = (&mut self.xs, &mut self.ys, &mut self.vs, &self.keep);
+        let mut to = 0usize;
+        for o in 0..OCTANTS {
+            let mut j = self.seg[o];
+            self.seg[o] = to;
+            for b in 0..RING_BINS {
+                let end = self.ring_end[o][b];
+                // branch-free: each pixel is written, and kept if unmasked
+                // (to <= j: the moves go forward)
+                while j < end {
+                    xs[to] = xs[j];
+                    ys[to] = ys[j];
+                    vs[to] = vs[j];
+                    to += keep[j] as usize;
+                    j += 1;
+                }
+                self.ring_end[o][b] = to;
+            }
+            let padded = to.div_ceil(LANES) * LANES;
+            xs[to..padded].fill(FAR);
+            ys[to..padded].fill(FAR);
+            vs[to..padded].fill(0.0);
+            to = padded;
+        }
+        xs.truncate(to);
+        ys.truncate(to);
+        vs.truncate(to);
+    }
 }
 
 /// The part of a disc fit's first gathering (t = |rho - r| <= 4.5 px from
@@ -419,7 +635,10 @@ pub(crate) fn refine_all_timed(
     let stronger = |a: &Detection, b: &Detection, i: usize, j: usize| {
         a.score > b.score || (a.score == b.score && j < i)
     };
-    let mut sc = Scratch::default();
+    let mut sc = Scratch {
+        shapes: SHAPES.take(),
+        ..Default::default()
+    };
     let mut cand: Vec<usize> = Vec::new();
     let (mut front1, mut front2) = (FrontCache::default(), FrontCache::default());
     let grid = NearGrid::new(coarse);
@@ -491,6 +710,7 @@ pub(crate) fn refine_all_timed(
         out.push(refine_disc(frame, &d, &neigh, opts, &mut sc, Some(&levels)).map_or(d, |f| f.0));
     }
     clock.mark("refine pass 2");
+    SHAPES.set(std::mem::take(&mut sc.shapes));
     out
 }
 
@@ -741,6 +961,19 @@ fn put_run<T: Copy + Into<f32>>(
         v.write(o.at(c));
     }
     room.n += n;
+}
+
+/// The levels of the pixels at index offsets `at` from `base` into `vs`.
+///
+/// # Safety
+/// Every `base + a` must be an index of `pix`.
+#[inline(always)]
+unsafe fn read_levels<T: Copy + Into<f32>>(pix: &[T], base: isize, at: &[i32], vs: &mut [f32]) {
+    for (v, &a) in vs.iter_mut().zip(at) {
+        debug_assert!(((base + a as isize) as usize) < pix.len());
+        // SAFETY: the caller's
+        *v = unsafe { *pix.get_unchecked((base + a as isize) as usize) }.into();
+    }
 }
 
 /// The reference's `gather`: unmasked pixels with `lo <= rho <= hi` from
@@ -1320,25 +1553,30 @@ fn refine_disc_body(
     const { assert!(CORE_PX >= 3.0 && CORE_PX < 2.5 + 2.0) };
     // a refit whose band is already wider than the core gathers it all
     let mut core = warm.is_none_or(|w| 1.5 + w.wr + 0.01 <= CORE_PX);
-    // around the gathering point (the start, rounded)
+    // around the gathering point (the start, rounded), its shape cached
+    // where the frame does not clip it (then gathered whole at once)
     let (gx, gy, gr) = gathering_point(cx, cy, r);
-    if core {
-        gather(frame, gx, gy, gr - CORE_PX, gr + CORE_PX, neigh, sc);
+    if sc.gather_shaped(frame, (gx, gy, gr), band0 + margin, neigh) {
+        core = false;
     } else {
-        gather(
-            frame,
-            gx,
-            gy,
-            gr - band0 - margin,
-            gr + band0 + margin,
-            neigh,
-            sc,
-        );
+        if core {
+            gather(frame, gx, gy, gr - CORE_PX, gr + CORE_PX, neigh, sc);
+        } else {
+            gather(
+                frame,
+                gx,
+                gy,
+                gr - band0 - margin,
+                gr + band0 + margin,
+                neigh,
+                sc,
+            );
+        }
+        sc.sort_by_ring(gr);
     }
     // initial levels: medians outside and inside the rim, or those a refit
     // starts from (the first gathering is that of an edge width of 1 px
     // either way)
-    sc.sort_by_ring(gr);
     let (mut bg, mut level, mut dev) = match warm {
         Some(w) => {
             wr = w.wr;
@@ -1961,5 +2199,89 @@ mod tests {
             checked += fast.len();
         }
         assert!(checked > 150, "{checked}");
+    }
+
+    /// The first annulus from a cached shape is exactly what gathering it
+    /// and sorting it give (offsets, levels, order, segments and bin ends),
+    /// with and without masks, on 8- and 16-bit frames, for gathering points
+    /// of every sub-pixel part, radii from the smallest step up, and one
+    /// cache reused across calls and widths. Near the frame's edges the
+    /// shape is not used.
+    #[test]
+    fn shaped_gathering_equals_gather_and_sort() {
+        let mut rng = ChaCha8Rng::seed_from_u64(23);
+        let mut sc = Scratch::default();
+        let mut plain = Scratch::default();
+        let half = 1.5 + 1.0 + 2.0;
+        let (mut shaped, mut masked, mut clipped) = (0, 0, 0);
+        for (bits, w, h) in [(8u8, 97, 71), (16, 97, 71), (8, 120, 90)] {
+            let top = if bits == 8 { 255.0 } else { 65535.0 };
+            let levels: Vec<f64> = (0..w * h).map(|_| rng.random_range(0.0..top)).collect();
+            let f = GrayFrame::from_f64(w, h, &levels, bits).unwrap();
+            for _ in 0..1500 {
+                let (gx, gy, gr) = gathering_point(
+                    rng.random_range(-3.0..w as f64 + 3.0),
+                    rng.random_range(-3.0..h as f64 + 3.0),
+                    rng.random_range(0.0..24.0),
+                );
+                let neigh: Vec<(f64, f64, f64)> = (0..rng.random_range(0..=4))
+                    .map(|_| {
+                        let nr = coord(&mut rng, 1.0, 15.0);
+                        let d = rng.random_range(0.0..gr + half + nr + 3.0);
+                        let a: f64 = rng.random_range(0.0..std::f64::consts::TAU);
+                        (gx + d * a.cos(), gy + d * a.sin(), nr)
+                    })
+                    .collect();
+                let case = format!("{bits} bits ({gx}, {gy}, {gr}) {neigh:?}");
+                if !sc.gather_shaped(&f, (gx, gy, gr), half, &neigh) {
+                    clipped += 1;
+                    let k = (gr + half).ceil() + 1.0;
+                    assert!(
+                        gx - k < 1.0
+                            || gy - k < 1.0
+                            || gx + k > w as f64 - 2.0
+                            || gy + k > h as f64 - 2.0,
+                        "{case}: not shaped"
+                    );
+                    continue;
+                }
+                shaped += 1;
+                gather(&f, gx, gy, gr - half, gr + half, &neigh, &mut plain);
+                let unmasked = plain.xs.len();
+                plain.sort_by_ring(gr);
+                if !neigh.is_empty() {
+                    let mut all = Scratch::default();
+                    gather(&f, gx, gy, gr - half, gr + half, &[], &mut all);
+                    masked += (all.xs.len() > unmasked) as usize;
+                }
+                assert_eq!(sc.seg, plain.seg, "{case}");
+                assert_eq!(sc.ring_end, plain.ring_end, "{case}");
+                assert_eq!(sc.xs.len(), plain.xs.len(), "{case}");
+                // each bin's pixels (padding included), in order where no
+                // mask removed any: with masks the sort's two interleaves
+                // take them in another order
+                let bits = |s: &Scratch, k: usize| {
+                    (s.xs[k].to_bits(), s.ys[k].to_bits(), s.vs[k].to_bits())
+                };
+                let mut from = 0;
+                for (o, ends) in plain.ring_end.iter().enumerate() {
+                    let next = plain.seg.get(o + 1).copied().unwrap_or(plain.xs.len());
+                    for &end in ends.iter().chain([&next]) {
+                        let mut a: Vec<_> = (from..end).map(|k| bits(&sc, k)).collect();
+                        let mut b: Vec<_> = (from..end).map(|k| bits(&plain, k)).collect();
+                        if !neigh.is_empty() {
+                            a.sort_unstable();
+                            b.sort_unstable();
+                        }
+                        assert_eq!(a, b, "{case}: {o} {from}..{end}");
+                        from = end;
+                    }
+                }
+            }
+        }
+        assert!(
+            shaped > 1000 && masked > 500 && clipped > 500,
+            "{shaped} {masked} {clipped}"
+        );
     }
 }
