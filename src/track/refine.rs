@@ -490,7 +490,9 @@ impl Scratch {
             // level, branch-free: every visited pixel is counted (ring 0 too)
             // and written at the end of its octant's outer ring, which only
             // an outer pixel extends
-            let mut hist = [[0u32; 256]; 4];
+            // (two interleaved sets of counts, so that a run of equal levels
+            // does not make each count wait for the one before)
+            let mut hist = [[[0u32; 256]; 4]; 2];
             // each octant's outer-ring median, where it has enough pixels
             let mut side = [None; OCTANTS];
             for (o, side) in side.iter_mut().enumerate() {
@@ -505,11 +507,11 @@ impl Scratch {
                 }
                 let mut len = 0usize;
                 let out = &mut self.oct_u8[..n];
-                for (&c, &vf) in self.ring.iter().zip(vs) {
+                for (j, (&c, &vf)) in self.ring.iter().zip(vs).enumerate() {
                     // SAFETY: vf is an 8-bit level, an integer in 0..=255, so
                     // representable as i32 (a plain truncating conversion)
                     let b = (unsafe { vf.to_int_unchecked::<i32>() } as usize) & 255;
-                    hist[c as usize & 3][b] += 1;
+                    hist[j & 1][c as usize & 3][b] += 1;
                     // len < n: it counts some of the n pixels
                     out[len] = b as u8;
                     len += (c == 1) as usize;
@@ -523,9 +525,13 @@ impl Scratch {
                 }
             }
             let count = |h: &[u32; 256]| h.iter().map(|&c| c as usize).sum::<usize>();
+            let ring = |c: usize| -> [u32; 256] {
+                std::array::from_fn(|b| hist[0][c][b] + hist[1][c][b])
+            };
+            let (outer, inner) = (ring(1), ring(2));
             let (bg, level) = (
-                rank_in(&hist[1], count(&hist[1]))?,
-                rank_in(&hist[2], count(&hist[2]))?,
+                rank_in(&outer, count(&outer))?,
+                rank_in(&inner, count(&inner))?,
             );
             return Some((bg, level, side.map(|v| v.map_or(0.0, |v| v - bg))));
         }
@@ -650,6 +656,11 @@ pub(crate) fn refine_all_timed(
     // `used[at..at + n]`
     let mut used: Vec<usize> = Vec::new();
     for (i, d) in coarse.iter().enumerate() {
+        // the next disc's pixels on their way into the cache while this one
+        // is fitted
+        if let Some(next) = coarse.get(i + 1) {
+            prefetch_square(frame, next, 2.5 + 2.0);
+        }
         grid.around(d, &mut cand);
         all.clear();
         strong.clear();
@@ -712,6 +723,39 @@ pub(crate) fn refine_all_timed(
     clock.mark("refine pass 2");
     SHAPES.set(std::mem::take(&mut sc.shapes));
     out
+}
+
+/// Asks the CPU to bring the rows of the square that the first annulus of
+/// `d` (its radius -+ `half`) spans into its cache, a hint only (no effect
+/// on any result).
+fn prefetch_square(frame: &GrayFrame, d: &Detection, half: f64) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        let k = d.r_px + half + 1.0;
+        if !(d.x_px.is_finite() && d.y_px.is_finite() && k.is_finite()) {
+            return;
+        }
+        let (w, h) = (frame.width as f64, frame.height as f64);
+        let clip = |v: f64, n: f64| v.clamp(0.0, n - 1.0) as usize;
+        let (c0, c1) = (clip(d.x_px - k, w), clip(d.x_px + k, w));
+        let (r0, r1) = (clip(d.y_px - k, h), clip(d.y_px + k, h));
+        let (bytes, ptr) = match &frame.pixels {
+            Pixels::U8(p) => (1, p.as_ptr()),
+            Pixels::U16(p) => (2, p.as_ptr().cast::<u8>()),
+        };
+        for row in r0..=r1 {
+            let (a, b) = ((row * frame.width + c0) * bytes, (row * frame.width + c1) * bytes);
+            // each 64-byte line of the row's span
+            for at in (a & !63..=b).step_by(64) {
+                // SAFETY: a prefetch is a hint, it reads nothing; the address
+                // is within the frame's pixels (row and columns clipped)
+                unsafe { _mm_prefetch::<_MM_HINT_T0>(ptr.wrapping_add(at).cast::<i8>()) };
+            }
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (frame, d, half);
 }
 
 /// The first column `>= lo` of an interval of columns (the `c` with
