@@ -19,8 +19,9 @@
 //!   gathered around, so that each iteration visits only the prefix that
 //!   can lie in the current band (the band plus how far centre and radius
 //!   have moved since): the pixels skipped would get weight 0;
-//! * gathering at first only the core of the first annulus ([`CORE_PX`]),
-//!   which holds every pixel of weight > 0 until the fit reaches beyond it;
+//! * taking the first annulus's offsets and order from a per-thread cache
+//!   of its shapes ([`Scratch::gather_shaped`]), so that only its levels
+//!   are read;
 //! * finding each candidate's neighbours in a grid of buckets instead of
 //!   scanning every other candidate, and reusing buffers across discs.
 //!
@@ -93,8 +94,9 @@ struct Scratch {
 const SHAPE_MAX_R_PX: f64 = 100.0;
 
 /// Gathered pixels the shapes of one [`ShapeCache`] may hold in all (about
-/// 12 bytes each), before it is emptied and filled anew.
-const SHAPE_CACHE_PX: usize = 1 << 19;
+/// 12 bytes each, so 1.5 MB a thread; a shape of radius 15 px has about
+/// 850), before it is emptied and filled anew.
+const SHAPE_CACHE_PX: usize = 1 << 17;
 
 /// One first annulus (the pixels of `gather` around a gathering point, for
 /// an edge width of 1 px, then sorted by `sort_by_ring`), without masks:
@@ -115,11 +117,15 @@ struct Shape {
 
 /// The shapes found so far, by sub-pixel part and radius of the gathering
 /// point, for frames of one width (the index offsets depend on it). Kept
-/// per thread across calls ([`SHAPES`]): a video's discs take a few dozen.
+/// per thread across calls ([`SHAPES`]): a video's discs take a few dozen
+/// (16 per radius step). A shape is found only for a key asked for before
+/// (`seen`), so that keys asked for once (a wide radius range in one
+/// photograph) cost a lookup, not a shape each.
 #[derive(Default)]
 struct ShapeCache {
     width: usize,
     map: std::collections::HashMap<u32, Shape>,
+    seen: std::collections::HashSet<u32>,
     px: usize,
 }
 
@@ -211,9 +217,14 @@ impl Scratch {
             };
         }
         if !cache.map.contains_key(&key) {
+            if cache.seen.insert(key) {
+                // the first time: gathered as usual
+                return false;
+            }
             let s = Shape::find(fx, fy, gr, half, frame.width);
             if cache.px + s.xs.len() > SHAPE_CACHE_PX {
                 cache.map.clear();
+                cache.seen.clear();
                 cache.px = 0;
             }
             cache.px += s.xs.len();
@@ -298,16 +309,6 @@ impl Scratch {
         vs.truncate(to);
     }
 }
-
-/// The part of a disc fit's first gathering (t = |rho - r| <= 4.5 px from
-/// the start) that is gathered at first: t <= CORE_PX. The fit's pixels
-/// (weight > 0) lie within the band 1.5 + w plus how far the disc has moved,
-/// about 2.6 px on sharp edges, and the starting levels' rings within 3 px
-/// (their bins, up to 3.25 px, are read, but only pixels in a ring count);
-/// the rest (a third of the annulus) is gathered only when an iteration
-/// reaches beyond the core. The same pixels with weight (their f32 sums in
-/// another order), with fewer pixels gathered and sorted.
-const CORE_PX: f64 = 3.0;
 
 /// Width of the ring-distance bins of [`Scratch::sort_by_ring`] (px).
 const RING_BIN_PX: f64 = 0.25;
@@ -525,9 +526,8 @@ impl Scratch {
                 }
             }
             let count = |h: &[u32; 256]| h.iter().map(|&c| c as usize).sum::<usize>();
-            let ring = |c: usize| -> [u32; 256] {
-                std::array::from_fn(|b| hist[0][c][b] + hist[1][c][b])
-            };
+            let ring =
+                |c: usize| -> [u32; 256] { std::array::from_fn(|b| hist[0][c][b] + hist[1][c][b]) };
             let (outer, inner) = (ring(1), ring(2));
             let (bg, level) = (
                 rank_in(&outer, count(&outer))?,
@@ -745,7 +745,10 @@ fn prefetch_square(frame: &GrayFrame, d: &Detection, half: f64) {
             Pixels::U16(p) => (2, p.as_ptr().cast::<u8>()),
         };
         for row in r0..=r1 {
-            let (a, b) = ((row * frame.width + c0) * bytes, (row * frame.width + c1) * bytes);
+            let (a, b) = (
+                (row * frame.width + c0) * bytes,
+                (row * frame.width + c1) * bytes,
+            );
             // each 64-byte line of the row's span
             for at in (a & !63..=b).step_by(64) {
                 // SAFETY: a prefetch is a hint, it reads nothing; the address
@@ -1588,35 +1591,21 @@ fn refine_disc_body(
     sc.u8_levels = matches!(frame.pixels, Pixels::U8(_));
     // the reference's gathering: the band with this margin, again once the
     // centre and radius have moved by more than the margin less a quarter
-    // pixel (a band widened by a blurred edge stays cut at the annulus).
-    // Of the first gathering only its core (t <= CORE_PX) is gathered until
-    // an iteration's pixels reach beyond it
+    // pixel (a band widened by a blurred edge stays cut at the annulus)
     let margin = 2.0;
-    let band0 = 1.5 + wr;
-    // (the core holds the outer starting ring, to r + 3)
-    const { assert!(CORE_PX >= 3.0 && CORE_PX < 2.5 + 2.0) };
-    // a refit whose band is already wider than the core gathers it all
-    let mut core = warm.is_none_or(|w| 1.5 + w.wr + 0.01 <= CORE_PX);
-    // around the gathering point (the start, rounded), its shape cached
-    // where the frame does not clip it (then gathered whole at once)
+    let half = 1.5 + wr + margin;
+    // the first one around the gathering point (the start, rounded): its
+    // shape from the cache where the frame does not clip it, else gathered
+    // and sorted without masks, then the masked pixels dropped, as from a
+    // shape (the same pixels in the same order either way, so the result
+    // does not depend on what the cache holds)
     let (gx, gy, gr) = gathering_point(cx, cy, r);
-    if sc.gather_shaped(frame, (gx, gy, gr), band0 + margin, neigh) {
-        core = false;
-    } else {
-        if core {
-            gather(frame, gx, gy, gr - CORE_PX, gr + CORE_PX, neigh, sc);
-        } else {
-            gather(
-                frame,
-                gx,
-                gy,
-                gr - band0 - margin,
-                gr + band0 + margin,
-                neigh,
-                sc,
-            );
-        }
+    if !sc.gather_shaped(frame, (gx, gy, gr), half, neigh) {
+        gather(frame, gx, gy, gr - half, gr + half, &[], sc);
         sc.sort_by_ring(gr);
+        if !neigh.is_empty() {
+            sc.drop_masked(gx, gy, neigh);
+        }
     }
     // initial levels: medians outside and inside the rim, or those a refit
     // starts from (the first gathering is that of an edge width of 1 px
@@ -1662,7 +1651,6 @@ fn refine_disc_body(
             );
             sc.sort_by_ring(r);
             at = (cx, cy, r);
-            core = false;
         }
         let (g0, g1, g2) = at;
         // a pixel at ring distance t = |rho - r| from the gathered circle is
@@ -1670,20 +1658,6 @@ fn refine_disc_body(
         // the pixels (sorted by t) beyond band + shift + change carry weight
         // 0 and are skipped (a small allowance covers f32 rounding)
         let moved = ((cx - g0).powi(2) + (cy - g1).powi(2)).sqrt() + (r - g2).abs() + 0.01;
-        if core && band + moved > CORE_PX {
-            // the whole first gathering
-            gather(
-                frame,
-                g0,
-                g1,
-                g2 - band0 - margin,
-                g2 + band0 + margin,
-                neigh,
-                sc,
-            );
-            sc.sort_by_ring(g2);
-            core = false;
-        }
         let model = |o: usize| Model {
             ox: (cx - g0) as f32,
             oy: (cy - g1) as f32,
@@ -2246,11 +2220,14 @@ mod tests {
     }
 
     /// The first annulus from a cached shape is exactly what gathering it
-    /// and sorting it give (offsets, levels, order, segments and bin ends),
-    /// with and without masks, on 8- and 16-bit frames, for gathering points
-    /// of every sub-pixel part, radii from the smallest step up, and one
-    /// cache reused across calls and widths. Near the frame's edges the
-    /// shape is not used.
+    /// without masks, sorting it and dropping the masked pixels give
+    /// (offsets, levels, order, segments and bin ends; so a fit does not
+    /// depend on what the cache holds), and each bin holds the pixels that
+    /// gathering with the masks gives (in another order: the sort's two
+    /// interleaves). With and without masks, on 8- and 16-bit frames, for
+    /// gathering points of every sub-pixel part, radii from the smallest
+    /// step up, and one cache reused across calls and widths. Near the
+    /// frame's edges the shape is not used.
     #[test]
     fn shaped_gathering_equals_gather_and_sort() {
         let mut rng = ChaCha8Rng::seed_from_u64(23);
@@ -2277,7 +2254,11 @@ mod tests {
                     })
                     .collect();
                 let case = format!("{bits} bits ({gx}, {gy}, {gr}) {neigh:?}");
-                if !sc.gather_shaped(&f, (gx, gy, gr), half, &neigh) {
+                // (a key's first request gathers as usual: asked twice)
+                let at = (gx, gy, gr);
+                if !(sc.gather_shaped(&f, at, half, &neigh)
+                    || sc.gather_shaped(&f, at, half, &neigh))
+                {
                     clipped += 1;
                     let k = (gr + half).ceil() + 1.0;
                     assert!(
@@ -2321,11 +2302,29 @@ mod tests {
                         from = end;
                     }
                 }
+                // and bit for bit what refine_disc does without a shape:
+                // gather and sort without masks, then drop the masked pixels
+                let mut first = Scratch::default();
+                gather(&f, gx, gy, gr - half, gr + half, &[], &mut first);
+                first.sort_by_ring(gr);
+                if !neigh.is_empty() {
+                    first.drop_masked(gx, gy, &neigh);
+                }
+                assert_eq!((first.seg, first.ring_end), (sc.seg, sc.ring_end), "{case}");
+                let all = |s: &Scratch| -> Vec<_> { (0..s.xs.len()).map(|k| bits(s, k)).collect() };
+                assert_eq!(all(&first), all(&sc), "{case}");
             }
         }
         assert!(
             shaped > 1000 && masked > 500 && clipped > 500,
             "{shaped} {masked} {clipped}"
         );
+        // a shape is found only for a key asked for before
+        let f = GrayFrame::from_f64(64, 64, &[9.0; 64 * 64], 8).unwrap();
+        let mut sc = Scratch::default();
+        assert!(!sc.gather_shaped(&f, (32.25, 31.5, 10.0), half, &[]));
+        assert!(sc.gather_shaped(&f, (32.25, 31.5, 10.0), half, &[]));
+        assert!(sc.gather_shaped(&f, (30.25, 33.5, 10.0), half, &[]));
+        assert!(!sc.gather_shaped(&f, (30.25, 33.5, 10.25), half, &[]));
     }
 }
