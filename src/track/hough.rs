@@ -24,7 +24,9 @@
 //!    mean of the accumulator around the peak.
 //! 5. **Refine.** A Gauss-Newton fit, with Huber weights, of a disc image model
 //!    `B_o + (L - B_o) * clamp((r - rho)/w + 1/2, 0, 1)` (rho: distance of the
-//!    pixel centre from (cx, cy)) to the pixels of an annulus around the rim.
+//!    pixel centre from (cx, cy)) to the pixels of an annulus around the rim
+//!    (gathered around the coarse circle rounded to a quarter pixel, and
+//!    again if the fit moves off it).
 //!    The disc level L, centre, radius and edge width w are shared; the
 //!    background B_o = B + b_o is the disc's common one plus a deviation of
 //!    each octant (45-degree sector), tied to 0 by a weak prior, so that a disc
@@ -1996,8 +1998,9 @@ fn refine_disc_reference(
     let mut oct: Vec<usize> = Vec::new();
     let mut wr = 1.0f64;
     let mut scale = f64::INFINITY;
-    // the pixels are gathered once around the start, wide enough for the
-    // band, and again only if the centre wanders off. A band that widens
+    // the pixels are gathered once around the start (rounded, the gathering
+    // point), wide enough for the band, and again only if the centre wanders
+    // off. A band that widens
     // with a blurred edge is not regathered: it stays cut at the gathered
     // annulus, which fits 8 px motion blur better (centre RMS 0.018 against
     // 0.020 px with the whole band, 1200 discs)
