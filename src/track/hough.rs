@@ -25,8 +25,9 @@
 //! 5. **Refine.** A Gauss-Newton fit, with Huber weights, of a disc image model
 //!    `B_o + (L - B_o) * clamp((r - rho)/w + 1/2, 0, 1)` (rho: distance of the
 //!    pixel centre from (cx, cy)) to the pixels of an annulus around the rim
-//!    (gathered around the coarse circle rounded to a quarter pixel, and
-//!    again if the fit moves off it).
+//!    (gathered around the fit's start, the coarse circle or on a refit the
+//!    first fit, rounded to a quarter pixel, and again if the fit moves off
+//!    it).
 //!    The disc level L, centre, radius and edge width w are shared; the
 //!    background B_o = B + b_o is the disc's common one plus a deviation of
 //!    each octant (45-degree sector), tied to 0 by a weak prior, so that a disc
@@ -1791,10 +1792,20 @@ pub(crate) const OCTANTS: usize = 8;
 pub(crate) const GATHER_STEP_PX: f64 = 0.25;
 
 /// The gathering point of a fit that starts at (cx, cy) with radius r:
-/// each rounded to [`GATHER_STEP_PX`] (the radius to at least one step).
+/// each rounded to [`GATHER_STEP_PX`] (the radius to at least one step; a
+/// NaN stays NaN).
 pub(crate) fn gathering_point(cx: f64, cy: f64, r: f64) -> (f64, f64, f64) {
     let q = |v: f64| (v / GATHER_STEP_PX).round() * GATHER_STEP_PX;
-    (q(cx), q(cy), q(r).max(GATHER_STEP_PX))
+    let qr = q(r);
+    (
+        q(cx),
+        q(cy),
+        if qr < GATHER_STEP_PX {
+            GATHER_STEP_PX
+        } else {
+            qr
+        },
+    )
 }
 
 /// Octants an accepted disc must stand out in: three eighths of its rim

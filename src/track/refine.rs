@@ -13,8 +13,9 @@
 //! * with every pixel's terms computed branch-free (flat and ramp pixels
 //!   alike, out-of-band pixels get weight 0);
 //! * gathering each row's span of the annulus at once (its ends found
-//!   exactly), testing the masks only on rows they reach, and only the
-//!   levels for the medians that start a fit;
+//!   exactly), testing the masks only on rows they reach (on a refit; the
+//!   first annulus is gathered without masks, then the masked pixels
+//!   dropped), and only the levels for the medians that start a fit;
 //! * ordering the gathered pixels by their distance from the rim they were
 //!   gathered around, so that each iteration visits only the prefix that
 //!   can lie in the current band (the band plus how far centre and radius
@@ -88,10 +89,17 @@ struct Scratch {
     keep: Vec<u8>,
 }
 
-/// The radius up to which first annuli are taken from [`ShapeCache`] (px):
-/// a shape is found in a frame of at most 256 x 256 pixels, each level the
-/// pixel's index (< 2^16).
+/// The radius up to which first annuli are taken from [`ShapeCache`] (px;
+/// a bound on its keys and on a shape's size, about 7 px^2 r bytes).
 const SHAPE_MAX_R_PX: f64 = 100.0;
+
+/// Half-width of a disc fit's first annulus (px): the band 1.5 + w for an
+/// edge width w of 1 px, plus the margin of 2 px.
+const FIRST_HALF_PX: f64 = 1.5 + 1.0 + 2.0;
+
+/// Radius steps of the shapes' keys: 0..=SHAPE_MAX_R_PX in steps of
+/// [`GATHER_STEP_PX`], each with 16 sub-pixel parts.
+const SHAPE_KEYS: usize = (SHAPE_MAX_R_PX / GATHER_STEP_PX) as usize * 16 + 16;
 
 /// Gathered pixels the shapes of one [`ShapeCache`] may hold in all (about
 /// 12 bytes each, so 1.5 MB a thread; a shape of radius 15 px has about
@@ -121,12 +129,23 @@ struct Shape {
 /// (16 per radius step). A shape is found only for a key asked for before
 /// (`seen`), so that keys asked for once (a wide radius range in one
 /// photograph) cost a lookup, not a shape each.
-#[derive(Default)]
 struct ShapeCache {
     width: usize,
-    map: std::collections::HashMap<u32, Shape>,
-    seen: std::collections::HashSet<u32>,
+    /// By key (radius step, then the x and y sub-pixel steps).
+    map: Vec<Option<Box<Shape>>>,
+    seen: Vec<bool>,
     px: usize,
+}
+
+impl Default for ShapeCache {
+    fn default() -> Self {
+        ShapeCache {
+            width: 0,
+            map: std::iter::repeat_with(|| None).take(SHAPE_KEYS).collect(),
+            seen: vec![false; SHAPE_KEYS],
+            px: 0,
+        }
+    }
 }
 
 thread_local! {
@@ -135,33 +154,38 @@ thread_local! {
 }
 
 impl Shape {
-    /// The shape of the gathering point (k + fx, k + fy, gr) with the
-    /// annulus gr -+ `half`, by [`gather`] and [`Scratch::sort_by_ring`]
-    /// themselves, in a frame whose levels are the pixels' indices.
-    fn find(fx: f64, fy: f64, gr: f64, half: f64, width: usize) -> Shape {
-        let k = (gr + half).ceil() as usize + 1;
+    /// The shape of the gathering point (k + fx, k + fy, gr) (fx and fy
+    /// quarter pixels in [0, 1), gr on their grid), by [`gather`] and
+    /// [`Scratch::sort_by_ring`] themselves, in a blank frame just holding
+    /// the annulus's square: each pixel's column and row are its exact
+    /// offsets plus the gathering point.
+    fn find(fx: f64, fy: f64, gr: f64, width: usize) -> Shape {
+        debug_assert!((0.0..1.0).contains(&fx) && (0.0..1.0).contains(&fy));
+        debug_assert_eq!(gathering_point(fx, fy, gr), (fx, fy, gr));
+        let k = (gr + FIRST_HALF_PX).ceil() as usize + 1;
         let side = 2 * k + 3;
-        debug_assert!(side * side <= 1 << 16);
-        let index = GrayFrame {
+        let blank = GrayFrame {
             width: side,
             height: side,
-            pixels: Pixels::U16((0..side * side).map(|i| i as u16).collect()),
+            pixels: Pixels::U8(vec![0; side * side]),
         };
-        let (c, o) = ((k + 1) as f64, (k + 1) as i32);
+        let c = (k + 1) as f64;
         let mut sc = Scratch::default();
-        gather(&index, c + fx, c + fy, gr - half, gr + half, &[], &mut sc);
+        let (lo, hi) = (gr - FIRST_HALF_PX, gr + FIRST_HALF_PX);
+        gather(&blank, c + fx, c + fy, lo, hi, &[], &mut sc);
         sc.sort_by_ring(gr);
+        // (x + fx and y + fy are exact integers: the column and row less
+        // the integer part of the gathering point)
         let at: Vec<i32> = sc
             .xs
             .iter()
-            .zip(&sc.vs)
-            .map(|(&x, &v)| {
+            .zip(&sc.ys)
+            .map(|(&x, &y)| {
                 if x == FAR {
                     0
                 } else {
-                    let i = v as i32;
-                    let (col, row) = (i % side as i32, i / side as i32);
-                    (row - o) * width as i32 + (col - o)
+                    let (col, row) = ((x as f64 + fx) as i32, (y as f64 + fy) as i32);
+                    row * width as i32 + col
                 }
             })
             .collect();
@@ -180,35 +204,38 @@ impl Shape {
 }
 
 impl Scratch {
-    /// [`gather`] of the first annulus around the gathering point
-    /// (gx, gy, gr) (`half` = 1.5 + 1 + the margin), then
-    /// [`Self::sort_by_ring`] with `gr`: the same pixels in the same order,
-    /// their offsets and order taken from [`ShapeCache`] and only their
-    /// levels read, and the masked ones then removed (in order). Returns
-    /// false, having done nothing, where the frame clips the annulus's
-    /// square or the radius exceeds [`SHAPE_MAX_R_PX`]. (Inlined into
-    /// [`refine_disc`], so compiled with AVX2 where the CPU has it.)
+    /// The first annulus around the gathering point (gx, gy, gr) (see
+    /// [`gathering_point`]; half-width [`FIRST_HALF_PX`]) as [`gather`]
+    /// without masks and [`Self::sort_by_ring`] with `gr` give it, then
+    /// [`Self::drop_masked`]: bit for bit the same, its offsets and order
+    /// taken from [`ShapeCache`] and only its levels read. Returns false,
+    /// having done nothing, where the frame clips the annulus's square, the
+    /// radius exceeds [`SHAPE_MAX_R_PX`], or the shape has not been asked
+    /// for before. (Inlined into [`refine_disc`], so compiled with AVX2
+    /// where the CPU has it.)
     #[inline(always)]
     fn gather_shaped(
         &mut self,
         frame: &GrayFrame,
         (gx, gy, gr): (f64, f64, f64),
-        half: f64,
         neigh: &[(f64, f64, f64)],
     ) -> bool {
-        if !(gx.is_finite() && gy.is_finite() && gr <= SHAPE_MAX_R_PX) {
+        if !(gr > 0.0 && gr <= SHAPE_MAX_R_PX) {
             return false;
         }
-        // the square gather scans, within the frame (c0 is floor(gx) or one more)
-        let k = (gr + half).ceil() as i64 + 1;
-        let (x0, y0) = (gx.floor() as i64, gy.floor() as i64);
-        let (w, h) = (frame.width as i64, frame.height as i64);
-        if x0 - k < 0 || y0 - k < 0 || x0 + 1 + k >= w || y0 + 1 + k >= h {
+        // the square gather scans (c0 is floor(gx) or one more), within the
+        // frame: tested in f64, before any conversion (NaN fails)
+        let k = (gr + FIRST_HALF_PX).ceil() + 1.0;
+        let (fx0, fy0) = (gx.floor(), gy.floor());
+        let (w, h) = (frame.width as f64, frame.height as f64);
+        if !(fx0 >= k && fy0 >= k && fx0 + 1.0 + k < w && fy0 + 1.0 + k < h) {
             return false;
         }
-        let step = |v: f64| (v / GATHER_STEP_PX) as u32;
-        let (fx, fy) = (gx - x0 as f64, gy - y0 as f64);
-        let key = (step(gr) << 8) | (step(fx) << 4) | step(fy);
+        // (exact: within the frame)
+        let (x0, y0) = (fx0 as usize, fy0 as usize);
+        let step = |v: f64| (v / GATHER_STEP_PX) as usize;
+        let (fx, fy) = (gx - fx0, gy - fy0);
+        let key = step(gr) * 16 + step(fx) * 4 + step(fy);
         let cache = &mut self.shapes;
         if cache.width != frame.width {
             *cache = ShapeCache {
@@ -216,33 +243,48 @@ impl Scratch {
                 ..Default::default()
             };
         }
-        if !cache.map.contains_key(&key) {
-            if cache.seen.insert(key) {
+        if cache.map[key].is_none() {
+            if !cache.seen[key] {
                 // the first time: gathered as usual
+                cache.seen[key] = true;
                 return false;
             }
-            let s = Shape::find(fx, fy, gr, half, frame.width);
+            let s = Shape::find(fx, fy, gr, frame.width);
             if cache.px + s.xs.len() > SHAPE_CACHE_PX {
-                cache.map.clear();
-                cache.seen.clear();
-                cache.px = 0;
+                *cache = ShapeCache {
+                    width: frame.width,
+                    ..Default::default()
+                };
             }
             cache.px += s.xs.len();
-            cache.map.insert(key, s);
+            cache.map[key] = Some(Box::new(s));
         }
-        let s = &cache.map[&key];
-        let base = (y0 * w + x0) as isize;
-        // (the square within the frame: always true)
-        if base + (s.span.0 as isize) < 0 || base + s.span.1 as isize >= (w * h) as isize {
+        let Some(s) = &cache.map[key] else {
+            unreachable!("a shape was just found")
+        };
+        let base = y0 * frame.width + x0;
+        // every pixel read within the frame's storage (the square is within
+        // the frame, so this holds unless the storage is short)
+        let len = match &frame.pixels {
+            Pixels::U8(p) => p.len(),
+            Pixels::U16(p) => p.len(),
+        };
+        let (lo, hi) = (
+            base.checked_add_signed(s.span.0 as isize),
+            base.checked_add_signed(s.span.1 as isize),
+        );
+        if !(lo.is_some() && hi.is_some_and(|i| i < len)) {
             return false;
         }
+        let base = base as isize;
         let n = s.xs.len();
         self.xs.clear();
         self.xs.extend_from_slice(&s.xs);
         self.ys.clear();
         self.ys.extend_from_slice(&s.ys);
         self.vs.resize(n, 0.0);
-        // SAFETY: base + a is within base + span, so within the frame (above)
+        // SAFETY: base + a is within base + span, so within the frame's
+        // storage (above)
         unsafe {
             match &frame.pixels {
                 Pixels::U8(p) => read_levels(p, base, &s.at, &mut self.vs),
@@ -259,7 +301,7 @@ impl Scratch {
         // a sort must follow a gathering (this one is sorted)
         self.oct.clear();
         if !neigh.is_empty() {
-            self.drop_masked(gx, gy, neigh);
+            self.drop_masked(gx, gy, gr + FIRST_HALF_PX, neigh);
         }
         true
     }
@@ -267,17 +309,24 @@ impl Scratch {
     /// Removes the sorted pixels that a neighbour's mask covers
     /// (`masked`'s test on their frame coordinates, the gathering point
     /// plus their offsets, exact), keeping the others' order, and pads each
-    /// octant's segment anew.
+    /// octant's segment anew. The pixels lie within `outer` of the
+    /// gathering point: a neighbour whose mask cannot reach that disc is not
+    /// tested (one with a NaN is, and masks nothing, as in the reference).
     #[inline(always)]
-    fn drop_masked(&mut self, gx: f64, gy: f64, neigh: &[(f64, f64, f64)]) {
+    fn drop_masked(&mut self, gx: f64, gy: f64, outer: f64, neigh: &[(f64, f64, f64)]) {
         let n = self.xs.len();
         self.keep.clear();
         self.keep.resize(n, 1);
         for &(nx, ny, nr) in neigh {
             let t = (nr + 1.0).powi(2);
+            // (a margin of 1 px for rounding)
+            if (nx - gx).powi(2) + (ny - gy).powi(2) > (outer + (nr + 1.0).abs() + 1.0).powi(2) {
+                continue;
+            }
             for ((k, &x), &y) in self.keep.iter_mut().zip(&self.xs).zip(&self.ys) {
                 let (c, rr) = (x as f64 + gx, y as f64 + gy);
-                *k &= ((c - nx).powi(2) + (rr - ny).powi(2) >= t) as u8;
+                // kept unless masked (`masked`: d2 < t), so NaN keeps it
+                *k &= (!((c - nx).powi(2) + (rr - ny).powi(2) < t)) as u8;
             }
         }
         let (xs, ys, vs, keep) = (&mut self.xs, &mut self.ys, &mut self.vs, &self.keep);
@@ -454,8 +503,8 @@ impl Scratch {
     }
 
     /// The starting levels (B, L, b_o), from the pixels just gathered
-    /// around the disc's start and sorted by [`Self::sort_by_ring`] with the
-    /// same `r`: the reference's `start_levels_reference` in `hough.rs`. Only
+    /// around the gathering point (of radius `r`) and sorted by
+    /// [`Self::sort_by_ring`] with the same `r`: the reference's `start_levels_reference` in `hough.rs`. Only
     /// the ring-distance bins that can hold ring pixels are visited (those of
     /// 1.25 <= t < 3.25 px, a margin of a bin around the rings covering the
     /// bins' f32 rounding; down to t = r - 0.25 for r < 1.5, whose inner
@@ -737,6 +786,9 @@ fn prefetch_square(frame: &GrayFrame, d: &Detection, half: f64) {
             return;
         }
         let (w, h) = (frame.width as f64, frame.height as f64);
+        if w < 1.0 || h < 1.0 {
+            return;
+        }
         let clip = |v: f64, n: f64| v.clamp(0.0, n - 1.0) as usize;
         let (c0, c1) = (clip(d.x_px - k, w), clip(d.x_px + k, w));
         let (r0, r1) = (clip(d.y_px - k, h), clip(d.y_px + k, h));
@@ -1118,7 +1170,8 @@ fn gather_typed<T: Copy + Into<f32>>(
     for &(nx, ny, nr) in neigh {
         let qx = nx.clamp(bx0, bx1);
         let qy = ny.clamp(by0, by1);
-        let reach = nr + 2.0;
+        // (the mask's radius is |nr + 1|, as in the reference's test)
+        let reach = (nr + 1.0).abs() + 1.0;
         if (qx - nx).powi(2) + (qy - ny).powi(2) <= reach * reach {
             sc.neigh.push((nx, ny, nr));
         }
@@ -1197,7 +1250,7 @@ fn gather_typed<T: Copy + Into<f32>>(
         if !neigh.is_empty() {
             row_masks.clear();
             for &n in neigh.iter() {
-                if (y - n.1).abs() < n.2 + 1.0 {
+                if (y - n.1).abs() < (n.2 + 1.0).abs() {
                     near = true;
                     row_masks.extend(mask_span(y, n, a, b));
                 }
@@ -1594,17 +1647,18 @@ fn refine_disc_body(
     // pixel (a band widened by a blurred edge stays cut at the annulus)
     let margin = 2.0;
     let half = 1.5 + wr + margin;
+    debug_assert_eq!(half, FIRST_HALF_PX);
     // the first one around the gathering point (the start, rounded): its
     // shape from the cache where the frame does not clip it, else gathered
     // and sorted without masks, then the masked pixels dropped, as from a
     // shape (the same pixels in the same order either way, so the result
     // does not depend on what the cache holds)
     let (gx, gy, gr) = gathering_point(cx, cy, r);
-    if !sc.gather_shaped(frame, (gx, gy, gr), half, neigh) {
+    if !sc.gather_shaped(frame, (gx, gy, gr), neigh) {
         gather(frame, gx, gy, gr - half, gr + half, &[], sc);
         sc.sort_by_ring(gr);
         if !neigh.is_empty() {
-            sc.drop_masked(gx, gy, neigh);
+            sc.drop_masked(gx, gy, gr + half, neigh);
         }
     }
     // initial levels: medians outside and inside the rim, or those a refit
@@ -2235,20 +2289,32 @@ mod tests {
         let mut plain = Scratch::default();
         let half = 1.5 + 1.0 + 2.0;
         let (mut shaped, mut masked, mut clipped) = (0, 0, 0);
-        for (bits, w, h) in [(8u8, 97, 71), (16, 97, 71), (8, 120, 90)] {
+        // (the last frame: radii up to the largest shaped, 100 px)
+        for (bits, w, h, top_r, cases) in [
+            (8u8, 97, 71, 24.0, 1500),
+            (16, 97, 71, 24.0, 1500),
+            (8, 120, 90, 24.0, 1500),
+            (8, 230, 230, 101.0, 60),
+        ] {
             let top = if bits == 8 { 255.0 } else { 65535.0 };
             let levels: Vec<f64> = (0..w * h).map(|_| rng.random_range(0.0..top)).collect();
             let f = GrayFrame::from_f64(w, h, &levels, bits).unwrap();
-            for _ in 0..1500 {
+            for _ in 0..cases {
                 let (gx, gy, gr) = gathering_point(
                     rng.random_range(-3.0..w as f64 + 3.0),
                     rng.random_range(-3.0..h as f64 + 3.0),
-                    rng.random_range(0.0..24.0),
+                    rng.random_range(0.0..top_r),
                 );
+                // neighbours reaching the annulus or not, and a few invalid
+                // ones (NaN, a negative radius), tested as the reference does
                 let neigh: Vec<(f64, f64, f64)> = (0..rng.random_range(0..=4))
                     .map(|_| {
-                        let nr = coord(&mut rng, 1.0, 15.0);
-                        let d = rng.random_range(0.0..gr + half + nr + 3.0);
+                        let nr = match rng.random_range(0..40) {
+                            0 => f64::NAN,
+                            1 => -rng.random_range(0.0..6.0),
+                            _ => coord(&mut rng, 1.0, 15.0),
+                        };
+                        let d = rng.random_range(0.0..gr + half + nr.abs().min(15.0) + 3.0);
                         let a: f64 = rng.random_range(0.0..std::f64::consts::TAU);
                         (gx + d * a.cos(), gy + d * a.sin(), nr)
                     })
@@ -2256,9 +2322,7 @@ mod tests {
                 let case = format!("{bits} bits ({gx}, {gy}, {gr}) {neigh:?}");
                 // (a key's first request gathers as usual: asked twice)
                 let at = (gx, gy, gr);
-                if !(sc.gather_shaped(&f, at, half, &neigh)
-                    || sc.gather_shaped(&f, at, half, &neigh))
-                {
+                if !(sc.gather_shaped(&f, at, &neigh) || sc.gather_shaped(&f, at, &neigh)) {
                     clipped += 1;
                     let k = (gr + half).ceil() + 1.0;
                     assert!(
@@ -2308,7 +2372,7 @@ mod tests {
                 gather(&f, gx, gy, gr - half, gr + half, &[], &mut first);
                 first.sort_by_ring(gr);
                 if !neigh.is_empty() {
-                    first.drop_masked(gx, gy, &neigh);
+                    first.drop_masked(gx, gy, gr + half, &neigh);
                 }
                 assert_eq!((first.seg, first.ring_end), (sc.seg, sc.ring_end), "{case}");
                 let all = |s: &Scratch| -> Vec<_> { (0..s.xs.len()).map(|k| bits(s, k)).collect() };
@@ -2322,9 +2386,73 @@ mod tests {
         // a shape is found only for a key asked for before
         let f = GrayFrame::from_f64(64, 64, &[9.0; 64 * 64], 8).unwrap();
         let mut sc = Scratch::default();
-        assert!(!sc.gather_shaped(&f, (32.25, 31.5, 10.0), half, &[]));
-        assert!(sc.gather_shaped(&f, (32.25, 31.5, 10.0), half, &[]));
-        assert!(sc.gather_shaped(&f, (30.25, 33.5, 10.0), half, &[]));
-        assert!(!sc.gather_shaped(&f, (30.25, 33.5, 10.25), half, &[]));
+        assert!(!sc.gather_shaped(&f, (32.25, 31.5, 10.0), &[]));
+        assert!(sc.gather_shaped(&f, (32.25, 31.5, 10.0), &[]));
+        assert!(sc.gather_shaped(&f, (30.25, 33.5, 10.0), &[]));
+        assert!(!sc.gather_shaped(&f, (30.25, 33.5, 10.25), &[]));
+        // and none for points the frame does not hold (huge, NaN, infinite:
+        // the key of (x, 2^63) is that of (32.25, 31)), nor radii beyond
+        // the largest shaped, however often asked for
+        sc.gather_shaped(&f, (32.25, 31.0, 10.0), &[]);
+        assert!(sc.gather_shaped(&f, (32.25, 31.0, 10.0), &[]));
+        for at in [
+            (32.25, 2f64.powi(63), 10.0),
+            (-(2f64.powi(63)), 31.0, 10.0),
+            (f64::NAN, 31.0, 10.0),
+            (32.25, f64::INFINITY, 10.0),
+            (32.25, 31.0, f64::NAN),
+            (32.25, 31.0, 100.25),
+        ] {
+            for _ in 0..3 {
+                assert!(!sc.gather_shaped(&f, at, &[]), "{at:?}");
+            }
+        }
+        // a frame whose storage is shorter than its size says reads nothing
+        let short = GrayFrame {
+            width: 64,
+            height: 64,
+            pixels: Pixels::U8(vec![9; 64 * 40]),
+        };
+        for _ in 0..3 {
+            assert!(!sc.gather_shaped(&short, (32.25, 50.5, 10.0), &[]));
+        }
+    }
+
+    /// A fit does not depend on what this thread's shape cache holds: an
+    /// empty cache (every shape asked for the first time, so gathered as
+    /// usual), a filling one and a full one give the same bits, on touching
+    /// discs (masks) of 8- and 16-bit frames.
+    #[test]
+    fn refinement_does_not_depend_on_the_shape_cache() {
+        let mut rng = ChaCha8Rng::seed_from_u64(29);
+        let mut shaped = 0;
+        for (bits, r, gap) in [(8u8, 12.0, 0.0), (16, 9.0, 1.0)] {
+            let s = scene(&mut rng, 220, r, 120, gap, 0.0);
+            let fo = FrameOptions {
+                noise_sigma: 4.0,
+                bits,
+                ..Default::default()
+            };
+            let f = render_frame(&s, &fo, 3).unwrap();
+            let ho = HoughOptions {
+                polarity: Some(Polarity::Dark),
+                ..HoughOptions::fixed(r)
+            };
+            let (coarse, _) = coarse_circles(&f, &ho).unwrap();
+            SHAPES.take();
+            let runs: Vec<Vec<(u64, u64, u64)>> = (0..3)
+                .map(|_| {
+                    refine_all(&f, &coarse, &ho)
+                        .iter()
+                        .map(|d| (d.x_px.to_bits(), d.y_px.to_bits(), d.r_px.to_bits()))
+                        .collect()
+                })
+                .collect();
+            shaped += SHAPES.with_borrow(|c| c.map.iter().flatten().count());
+            assert!(runs[0].len() > 30, "{}", runs[0].len());
+            assert_eq!(runs[0], runs[1], "{bits} bits");
+            assert_eq!(runs[0], runs[2], "{bits} bits");
+        }
+        assert!(shaped > 20, "{shaped}");
     }
 }
