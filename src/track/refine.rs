@@ -326,7 +326,8 @@ impl Scratch {
             for ((k, &x), &y) in self.keep.iter_mut().zip(&self.xs).zip(&self.ys) {
                 let (c, rr) = (x as f64 + gx, y as f64 + gy);
                 // kept unless masked (`masked`: d2 < t), so NaN keeps it
-                *k &= (!((c - nx).powi(2) + (rr - ny).powi(2) < t)) as u8;
+                let masked = (c - nx).powi(2) + (rr - ny).powi(2) < t;
+                *k &= (!masked) as u8;
             }
         }
         let (xs, ys, vs, keep) = (&mut self.xs, &mut self.ys, &mut self.vs, &self.keep);
