@@ -330,23 +330,44 @@ impl Scratch {
                 *k &= (!masked) as u8;
             }
         }
+        if self.keep.iter().all(|&k| k == 1) {
+            // none masked
+            return;
+        }
         let (xs, ys, vs, keep) = (&mut self.xs, &mut self.ys, &mut self.vs, &self.keep);
         let mut to = 0usize;
         for o in 0..OCTANTS {
             let mut j = self.seg[o];
             self.seg[o] = to;
-            for b in 0..RING_BINS {
-                let end = self.ring_end[o][b];
-                // branch-free: each pixel is written, and kept if unmasked
-                // (to <= j: the moves go forward)
-                while j < end {
-                    xs[to] = xs[j];
-                    ys[to] = ys[j];
-                    vs[to] = vs[j];
-                    to += keep[j] as usize;
-                    j += 1;
+            let end = self.ring_end[o][RING_BINS - 1];
+            if keep[j..end].iter().all(|&k| k == 1) {
+                // an octant the masks miss moves whole
+                xs.copy_within(j..end, to);
+                ys.copy_within(j..end, to);
+                vs.copy_within(j..end, to);
+                for e in self.ring_end[o].iter_mut() {
+                    *e = *e - j + to;
                 }
-                self.ring_end[o][b] = to;
+                to += end - j;
+            } else {
+                for b in 0..RING_BINS {
+                    let end = self.ring_end[o][b];
+                    debug_assert!(end <= n);
+                    // branch-free: each pixel is written, and kept if
+                    // unmasked (to <= j: the moves go forward)
+                    while j < end {
+                        // SAFETY: to <= j < end <= n, the length of xs, ys,
+                        // vs and keep
+                        unsafe {
+                            *xs.get_unchecked_mut(to) = *xs.get_unchecked(j);
+                            *ys.get_unchecked_mut(to) = *ys.get_unchecked(j);
+                            *vs.get_unchecked_mut(to) = *vs.get_unchecked(j);
+                            to += *keep.get_unchecked(j) as usize;
+                        }
+                        j += 1;
+                    }
+                    self.ring_end[o][b] = to;
+                }
             }
             let padded = to.div_ceil(LANES) * LANES;
             xs[to..padded].fill(FAR);
