@@ -730,7 +730,7 @@ pub(crate) fn refine_all_timed(
         // the next disc's pixels on their way into the cache while this one
         // is fitted
         if let Some(next) = coarse.get(i + 1) {
-            prefetch_square(frame, next, 2.5 + 2.0);
+            prefetch_square(frame, next, FIRST_HALF_PX);
         }
         grid.around(d, &mut cand);
         all.clear();
@@ -2309,7 +2309,7 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(23);
         let mut sc = Scratch::default();
         let mut plain = Scratch::default();
-        let half = 1.5 + 1.0 + 2.0;
+        let half = FIRST_HALF_PX;
         let (mut shaped, mut masked, mut clipped) = (0, 0, 0);
         // (the last frame: radii up to the largest shaped, 100 px)
         for (bits, w, h, top_r, cases) in [
