@@ -128,7 +128,9 @@ struct Shape {
 /// per thread across calls ([`SHAPES`]): a video's discs take a few dozen
 /// (16 per radius step). A shape is found only for a key asked for before
 /// (`seen`), so that keys asked for once (a wide radius range in one
-/// photograph) cost a lookup, not a shape each.
+/// photograph) cost a lookup, not a shape each. Empty by default (no room
+/// until a frame needs it, see [`ShapeCache::new`]).
+#[derive(Default)]
 struct ShapeCache {
     width: usize,
     /// By key (radius step, then the x and y sub-pixel steps).
@@ -137,10 +139,11 @@ struct ShapeCache {
     px: usize,
 }
 
-impl Default for ShapeCache {
-    fn default() -> Self {
+impl ShapeCache {
+    /// An empty cache with room for every key, for frames of this width.
+    fn new(width: usize) -> Self {
         ShapeCache {
-            width: 0,
+            width,
             map: std::iter::repeat_with(|| None).take(SHAPE_KEYS).collect(),
             seen: vec![false; SHAPE_KEYS],
             px: 0,
@@ -237,11 +240,8 @@ impl Scratch {
         let (fx, fy) = (gx - fx0, gy - fy0);
         let key = step(gr) * 16 + step(fx) * 4 + step(fy);
         let cache = &mut self.shapes;
-        if cache.width != frame.width {
-            *cache = ShapeCache {
-                width: frame.width,
-                ..Default::default()
-            };
+        if cache.width != frame.width || cache.map.is_empty() {
+            *cache = ShapeCache::new(frame.width);
         }
         if cache.map[key].is_none() {
             if !cache.seen[key] {
@@ -251,10 +251,7 @@ impl Scratch {
             }
             let s = Shape::find(fx, fy, gr, frame.width);
             if cache.px + s.xs.len() > SHAPE_CACHE_PX {
-                *cache = ShapeCache {
-                    width: frame.width,
-                    ..Default::default()
-                };
+                *cache = ShapeCache::new(frame.width);
             }
             cache.px += s.xs.len();
             cache.map[key] = Some(Box::new(s));
