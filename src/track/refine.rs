@@ -209,20 +209,16 @@ impl Shape {
 impl Scratch {
     /// The first annulus around the gathering point (gx, gy, gr) (see
     /// [`gathering_point`]; half-width [`FIRST_HALF_PX`]) as [`gather`]
-    /// without masks and [`Self::sort_by_ring`] with `gr` give it, then
-    /// [`Self::drop_masked`]: bit for bit the same, its offsets and order
-    /// taken from [`ShapeCache`] and only its levels read. Returns false,
+    /// without masks and [`Self::sort_by_ring`] with `gr` give it: bit for
+    /// bit the same, its offsets and order taken from [`ShapeCache`] and
+    /// only its levels read (the masks are the caller's, by
+    /// [`Self::drop_masked`], for either path). Returns false,
     /// having done nothing, where the frame clips the annulus's square, the
     /// radius exceeds [`SHAPE_MAX_R_PX`], or the shape has not been asked
     /// for before. (Inlined into [`refine_disc`], so compiled with AVX2
     /// where the CPU has it.)
     #[inline(always)]
-    fn gather_shaped(
-        &mut self,
-        frame: &GrayFrame,
-        (gx, gy, gr): (f64, f64, f64),
-        neigh: &[(f64, f64, f64)],
-    ) -> bool {
+    fn gather_shaped(&mut self, frame: &GrayFrame, (gx, gy, gr): (f64, f64, f64)) -> bool {
         if !(gr > 0.0 && gr <= SHAPE_MAX_R_PX) {
             return false;
         }
@@ -297,9 +293,6 @@ impl Scratch {
         }
         // a sort must follow a gathering (this one is sorted)
         self.oct.clear();
-        if !neigh.is_empty() {
-            self.drop_masked(gx, gy, gr + FIRST_HALF_PX, neigh);
-        }
         true
     }
 
@@ -1673,12 +1666,12 @@ fn refine_disc_body(
     // shape (the same pixels in the same order either way, so the result
     // does not depend on what the cache holds)
     let (gx, gy, gr) = gathering_point(cx, cy, r);
-    if !sc.gather_shaped(frame, (gx, gy, gr), neigh) {
+    if !sc.gather_shaped(frame, (gx, gy, gr)) {
         gather(frame, gx, gy, gr - half, gr + half, &[], sc);
         sc.sort_by_ring(gr);
-        if !neigh.is_empty() {
-            sc.drop_masked(gx, gy, gr + half, neigh);
-        }
+    }
+    if !neigh.is_empty() {
+        sc.drop_masked(gx, gy, gr + half, neigh);
     }
     // initial levels: medians outside and inside the rim, or those a refit
     // starts from (the first gathering is that of an edge width of 1 px
@@ -2341,7 +2334,7 @@ mod tests {
                 let case = format!("{bits} bits ({gx}, {gy}, {gr}) {neigh:?}");
                 // (a key's first request gathers as usual: asked twice)
                 let at = (gx, gy, gr);
-                if !(sc.gather_shaped(&f, at, &neigh) || sc.gather_shaped(&f, at, &neigh)) {
+                if !(sc.gather_shaped(&f, at) || sc.gather_shaped(&f, at)) {
                     clipped += 1;
                     let k = (gr + half).ceil() + 1.0;
                     assert!(
@@ -2354,6 +2347,10 @@ mod tests {
                     continue;
                 }
                 shaped += 1;
+                // (the masks dropped as refine_disc drops them)
+                if !neigh.is_empty() {
+                    sc.drop_masked(gx, gy, gr + half, &neigh);
+                }
                 gather(&f, gx, gy, gr - half, gr + half, &neigh, &mut plain);
                 let unmasked = plain.xs.len();
                 plain.sort_by_ring(gr);
@@ -2405,15 +2402,15 @@ mod tests {
         // a shape is found only for a key asked for before
         let f = GrayFrame::from_f64(64, 64, &[9.0; 64 * 64], 8).unwrap();
         let mut sc = Scratch::default();
-        assert!(!sc.gather_shaped(&f, (32.25, 31.5, 10.0), &[]));
-        assert!(sc.gather_shaped(&f, (32.25, 31.5, 10.0), &[]));
-        assert!(sc.gather_shaped(&f, (30.25, 33.5, 10.0), &[]));
-        assert!(!sc.gather_shaped(&f, (30.25, 33.5, 10.25), &[]));
+        assert!(!sc.gather_shaped(&f, (32.25, 31.5, 10.0)));
+        assert!(sc.gather_shaped(&f, (32.25, 31.5, 10.0)));
+        assert!(sc.gather_shaped(&f, (30.25, 33.5, 10.0)));
+        assert!(!sc.gather_shaped(&f, (30.25, 33.5, 10.25)));
         // and none for points the frame does not hold (huge, NaN, infinite:
         // the key of (x, 2^63) is that of (32.25, 31)), nor radii beyond
         // the largest shaped, however often asked for
-        sc.gather_shaped(&f, (32.25, 31.0, 10.0), &[]);
-        assert!(sc.gather_shaped(&f, (32.25, 31.0, 10.0), &[]));
+        sc.gather_shaped(&f, (32.25, 31.0, 10.0));
+        assert!(sc.gather_shaped(&f, (32.25, 31.0, 10.0)));
         for at in [
             (32.25, 2f64.powi(63), 10.0),
             (-(2f64.powi(63)), 31.0, 10.0),
@@ -2423,7 +2420,7 @@ mod tests {
             (32.25, 31.0, 100.25),
         ] {
             for _ in 0..3 {
-                assert!(!sc.gather_shaped(&f, at, &[]), "{at:?}");
+                assert!(!sc.gather_shaped(&f, at), "{at:?}");
             }
         }
         // a frame whose storage is shorter than its size says reads nothing
@@ -2433,7 +2430,7 @@ mod tests {
             pixels: Pixels::U8(vec![9; 64 * 40]),
         };
         for _ in 0..3 {
-            assert!(!sc.gather_shaped(&short, (32.25, 50.5, 10.0), &[]));
+            assert!(!sc.gather_shaped(&short, (32.25, 50.5, 10.0)));
         }
     }
 
