@@ -59,8 +59,10 @@ struct Scratch {
     /// The levels of each octant's outer ring, and of the whole outer and
     /// inner rings (for the starting levels).
     ring_out: [Vec<f64>; OCTANTS],
-    /// The same for 8-bit levels, one octant's at a time.
+    /// The same for 8-bit levels: each octant's outer ring, one after
+    /// another, and the whole inner ring.
     oct_u8: Vec<u8>,
+    in_u8: Vec<u8>,
     /// The ring of each pixel of one octant's span (of the starting levels).
     ring: Vec<u8>,
     all_out: Vec<f64>,
@@ -78,7 +80,7 @@ struct Scratch {
     ty: Vec<f32>,
     tv: Vec<f32>,
     /// Whether the levels are those of an 8-bit frame (integers 0..=255):
-    /// the starting levels' medians are then taken from histograms.
+    /// the starting levels' medians are then found bit by bit ([`rank_u8`]).
     u8_levels: bool,
     /// The column intervals the neighbours' masks cover on the current row
     /// (of [`gather`]).
@@ -546,54 +548,49 @@ impl Scratch {
             ((d2 >= o_lo) & (d2 <= o_hi)) as u8 | ((((d2 >= i_lo) & (d2 <= i_hi)) as u8) << 1)
         };
         if self.u8_levels {
-            // 8-bit levels: the whole rings' medians from histograms (the
-            // same values: the level of rank n/2), the octants' few from
-            // selection. Counts by ring (0: neither, 1: outer, 2: inner) and
-            // level, branch-free: every visited pixel is counted (ring 0 too)
-            // and written at the end of its octant's outer ring, which only
-            // an outer pixel extends
-            // (two interleaved sets of counts, so that a run of equal levels
-            // does not make each count wait for the one before)
-            let mut hist = [[[0u32; 256]; 4]; 2];
+            // 8-bit levels: each octant's outer-ring levels, one octant after
+            // another, and the inner ring's, compacted without branches (every
+            // visited pixel is written at the end of both lists, which only a
+            // pixel of that ring extends); the medians (the level of rank
+            // n/2, as median_of takes it) then by bits, from the top
+            let total: usize = (0..OCTANTS).map(|o| span(o).len()).sum();
+            self.oct_u8.resize(total.max(self.oct_u8.len()), 0);
+            self.in_u8.resize(total.max(self.in_u8.len()), 0);
+            let (mut n_out, mut n_in) = (0usize, 0usize);
             // each octant's outer-ring median, where it has enough pixels
             let mut side = [None; OCTANTS];
             for (o, side) in side.iter_mut().enumerate() {
                 let s = span(o);
                 let n = s.len();
-                // the rings, then the counts (two loops: the first vectorises)
+                // the rings, then the lists (two loops: the first vectorises)
                 self.ring.resize(n, 0);
-                self.oct_u8.resize(n.max(self.oct_u8.len()), 0);
                 let (xs, ys, vs) = (&self.xs[s.clone()], &self.ys[s.clone()], &self.vs[s]);
                 for ((c, &x), &y) in self.ring.iter_mut().zip(xs).zip(ys) {
                     *c = class(x, y);
                 }
-                let mut len = 0usize;
-                let out = &mut self.oct_u8[..n];
-                for (j, (&c, &vf)) in self.ring.iter().zip(vs).enumerate() {
+                let from = n_out;
+                let (out, inn) = (&mut self.oct_u8[..total], &mut self.in_u8[..total]);
+                for (&c, &vf) in self.ring.iter().zip(vs) {
                     // SAFETY: vf is an 8-bit level, an integer in 0..=255, so
                     // representable as i32 (a plain truncating conversion)
-                    let b = (unsafe { vf.to_int_unchecked::<i32>() } as usize) & 255;
-                    hist[j & 1][c as usize & 3][b] += 1;
-                    // len < n: it counts some of the n pixels
-                    out[len] = b as u8;
-                    len += (c == 1) as usize;
+                    let b = (unsafe { vf.to_int_unchecked::<i32>() } & 255) as u8;
+                    // n_out, n_in < total: each counts some of the pixels
+                    // visited so far
+                    out[n_out] = b;
+                    n_out += (c == 1) as usize;
+                    inn[n_in] = b;
+                    n_in += (c == 2) as usize;
                 }
+                let len = n_out - from;
                 if len as f64 >= MIN_SIDE_PX {
-                    // the level of rank n/2, as median_of takes it
-                    // (a few dozen: sorting them is quicker than selection)
-                    let v = &mut self.oct_u8[..len];
-                    v.sort_unstable();
-                    *side = Some(v[len / 2] as f64);
+                    *side = Some(rank_u8(&self.oct_u8[from..n_out], len / 2) as f64);
                 }
             }
-            let count = |h: &[u32; 256]| h.iter().map(|&c| c as usize).sum::<usize>();
-            let ring =
-                |c: usize| -> [u32; 256] { std::array::from_fn(|b| hist[0][c][b] + hist[1][c][b]) };
-            let (outer, inner) = (ring(1), ring(2));
-            let (bg, level) = (
-                rank_in(&outer, count(&outer))?,
-                rank_in(&inner, count(&inner))?,
-            );
+            if n_out == 0 || n_in == 0 {
+                return None;
+            }
+            let bg = rank_u8(&self.oct_u8[..n_out], n_out / 2) as f64;
+            let level = rank_u8(&self.in_u8[..n_in], n_in / 2) as f64;
             return Some((bg, level, side.map(|v| v.map_or(0.0, |v| v - bg))));
         }
         for v in self.ring_out.iter_mut() {
@@ -624,21 +621,28 @@ impl Scratch {
     }
 }
 
-/// The level of rank n/2 (the value [`median_of`] gives) among the `n`
-/// levels counted in `hist` (by value 0..=255), or `None` if `n` is 0.
-fn rank_in(hist: &[u32; 256], n: usize) -> Option<f64> {
-    if n == 0 {
-        return None;
-    }
-    let k = n / 2;
-    let mut below = 0usize;
-    for (v, &c) in hist.iter().enumerate() {
-        below += c as usize;
-        if below > k {
-            return Some(v as f64);
+/// The level of rank `k` (0-based, ascending) among the 8-bit levels `v`
+/// (`k < v.len()`), as sorting them and taking `v[k]` gives: found bit by
+/// bit from the top, each bit by counting the levels that share the bits
+/// found so far and have this one clear (eight passes over `v` that
+/// vectorise, with no branch on the levels).
+#[inline(always)]
+fn rank_u8(v: &[u8], k: usize) -> u8 {
+    debug_assert!(k < v.len());
+    let mut k = k;
+    let mut val = 0u8;
+    for b in (0..8).rev() {
+        let mask = 0xFFu8 << b;
+        let mut c = 0usize;
+        // (counts of at most 128 in 8 bits)
+        for ch in v.chunks(128) {
+            c += ch.iter().fold(0u8, |a, &x| a + ((x & mask) == val) as u8) as usize;
         }
+        let up = (k >= c) as usize;
+        k -= c * up;
+        val |= (up as u8) << b;
     }
-    None
+    val
 }
 
 /// Candidates near each other (the reference's `near`), found through a grid
@@ -2078,11 +2082,37 @@ mod tests {
         assert!(exact_rows > 100_000, "{exact_rows}");
     }
 
-    /// The starting levels of 8-bit frames, from histograms, equal those by
+    /// The level of rank k found bit by bit is that of sorting, for every
+    /// rank of random lists of 8-bit levels (empty to 600 long, with few
+    /// distinct levels and with all of them).
+    #[test]
+    fn rank_u8_equals_sorting() {
+        let mut rng = ChaCha8Rng::seed_from_u64(13);
+        let mut checked = 0;
+        for case in 0..400 {
+            let n = rng.random_range(0..600usize);
+            let (lo, hi) = match case % 4 {
+                0 => (0u8, 3u8),
+                1 => (250, 255),
+                2 => (100, 101),
+                _ => (0, 255),
+            };
+            let v: Vec<u8> = (0..n).map(|_| rng.random_range(lo..=hi)).collect();
+            let mut sorted = v.clone();
+            sorted.sort_unstable();
+            for (k, &want) in sorted.iter().enumerate() {
+                assert_eq!(rank_u8(&v, k), want, "case {case}, n {n}, k {k}");
+                checked += 1;
+            }
+        }
+        assert!(checked > 50_000, "{checked}");
+    }
+
+    /// The starting levels of 8-bit frames, by bits, equal those by
     /// selection and the reference's, on random annuli of integer levels
     /// (few, many and tied).
     #[test]
-    fn start_levels_from_histograms_equal_selection() {
+    fn start_levels_of_8_bit_levels_equal_selection() {
         let mut rng = ChaCha8Rng::seed_from_u64(11);
         for case in 0..300 {
             let n = rng.random_range(0..1500usize);
