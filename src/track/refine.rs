@@ -554,8 +554,10 @@ impl Scratch {
             // pixel of that ring extends); the medians (the level of rank
             // n/2, as median_of takes it) then by bits, from the top
             let total: usize = (0..OCTANTS).map(|o| span(o).len()).sum();
-            self.oct_u8.resize(total.max(self.oct_u8.len()), 0);
-            self.in_u8.resize(total.max(self.in_u8.len()), 0);
+            // (and 32 more, that the ranks may read whole blocks)
+            self.oct_u8.resize((total + 32).max(self.oct_u8.len()), 0);
+            self.in_u8.resize((total + 32).max(self.in_u8.len()), 0);
+            let fast = has_avx2_popcnt();
             let (mut n_out, mut n_in) = (0usize, 0usize);
             // each octant's outer-ring median, where it has enough pixels
             let mut side = [None; OCTANTS];
@@ -583,14 +585,14 @@ impl Scratch {
                 }
                 let len = n_out - from;
                 if len as f64 >= MIN_SIDE_PX {
-                    *side = Some(rank_u8(&self.oct_u8[from..n_out], len / 2) as f64);
+                    *side = Some(rank_u8_padded(&self.oct_u8[from..], len, len / 2, fast) as f64);
                 }
             }
             if n_out == 0 || n_in == 0 {
                 return None;
             }
-            let bg = rank_u8(&self.oct_u8[..n_out], n_out / 2) as f64;
-            let level = rank_u8(&self.in_u8[..n_in], n_in / 2) as f64;
+            let bg = rank_u8_padded(&self.oct_u8, n_out, n_out / 2, fast) as f64;
+            let level = rank_u8_padded(&self.in_u8, n_in, n_in / 2, fast) as f64;
             return Some((bg, level, side.map(|v| v.map_or(0.0, |v| v - bg))));
         }
         for v in self.ring_out.iter_mut() {
@@ -624,25 +626,86 @@ impl Scratch {
 /// The level of rank `k` (0-based, ascending) among the 8-bit levels `v`
 /// (`k < v.len()`), as sorting them and taking `v[k]` gives: found bit by
 /// bit from the top, each bit by counting the levels that share the bits
-/// found so far and have this one clear (eight passes over `v` that
-/// vectorise, with no branch on the levels).
-#[inline(always)]
+/// found so far and have this one clear (no branch on the levels).
 fn rank_u8(v: &[u8], k: usize) -> u8 {
     debug_assert!(k < v.len());
     let mut k = k;
     let mut val = 0u8;
     for b in (0..8).rev() {
         let mask = 0xFFu8 << b;
-        let mut c = 0usize;
-        // (counts of at most 128 in 8 bits)
-        for ch in v.chunks(128) {
-            c += ch.iter().fold(0u8, |a, &x| a + ((x & mask) == val) as u8) as usize;
-        }
+        let c = v.iter().filter(|&&x| x & mask == val).count();
         let up = (k >= c) as usize;
         k -= c * up;
         val |= (up as u8) << b;
     }
     val
+}
+
+/// [`rank_u8`] of the first `n` levels of `buf`, 32 at a time with AVX2
+/// (each bit's count from compare masks; the last block's bits past `n`
+/// cleared). `buf` reaches at least to the end of the last block.
+///
+/// # Safety
+/// The CPU has AVX2 and POPCNT.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,popcnt")]
+unsafe fn rank_u8_avx2(buf: &[u8], n: usize, k: usize) -> u8 {
+    use std::arch::x86_64::*;
+    let blocks = n.div_ceil(32);
+    assert!(k < n && buf.len() >= blocks * 32);
+    let last = if n % 32 == 0 {
+        u32::MAX
+    } else {
+        (1u32 << (n % 32)) - 1
+    };
+    let load = |j: usize| {
+        // SAFETY: 32 * j + 32 <= blocks * 32 <= buf.len()
+        unsafe { _mm256_loadu_si256(buf.as_ptr().add(32 * j) as *const __m256i) }
+    };
+    let mut k = k as u32;
+    let mut val = 0u8;
+    for b in (0..8).rev() {
+        let m = _mm256_set1_epi8((0xFFu8 << b) as i8);
+        let t = _mm256_set1_epi8(val as i8);
+        let hits = |x: __m256i| {
+            _mm256_movemask_epi8(_mm256_cmpeq_epi8(_mm256_and_si256(x, m), t)) as u32
+        };
+        let mut c = 0u32;
+        for j in 0..blocks - 1 {
+            c += hits(load(j)).count_ones();
+        }
+        c += (hits(load(blocks - 1)) & last).count_ones();
+        let up = (k >= c) as u32;
+        k -= c * up;
+        val |= (up as u8) << b;
+    }
+    val
+}
+
+/// Whether [`rank_u8_avx2`] can run here.
+fn has_avx2_popcnt() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        has_avx2() && std::arch::is_x86_feature_detected!("popcnt")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// [`rank_u8`] of the first `n` levels of `buf`, which holds at least 31
+/// more (their values do not matter).
+#[inline(always)]
+fn rank_u8_padded(buf: &[u8], n: usize, k: usize, fast: bool) -> u8 {
+    #[cfg(target_arch = "x86_64")]
+    if fast {
+        // SAFETY: fast only where the CPU has AVX2 and POPCNT; the
+        // function checks the length it reads
+        return unsafe { rank_u8_avx2(buf, n, k) };
+    }
+    let _ = fast;
+    rank_u8(&buf[..n], k)
 }
 
 /// Candidates near each other (the reference's `near`), found through a grid
@@ -2082,7 +2145,8 @@ mod tests {
         assert!(exact_rows > 100_000, "{exact_rows}");
     }
 
-    /// The level of rank k found bit by bit is that of sorting, for every
+    /// The level of rank k found bit by bit (plain, and with AVX2 from a
+    /// buffer padded with random levels) is that of sorting, for every
     /// rank of random lists of 8-bit levels (empty to 600 long, with few
     /// distinct levels and with all of them).
     #[test]
@@ -2100,8 +2164,13 @@ mod tests {
             let v: Vec<u8> = (0..n).map(|_| rng.random_range(lo..=hi)).collect();
             let mut sorted = v.clone();
             sorted.sort_unstable();
+            let mut padded = v.clone();
+            padded.extend((0..32).map(|_| rng.random::<u8>()));
             for (k, &want) in sorted.iter().enumerate() {
                 assert_eq!(rank_u8(&v, k), want, "case {case}, n {n}, k {k}");
+                for fast in [false, has_avx2_popcnt()] {
+                    assert_eq!(rank_u8_padded(&padded, n, k, fast), want, "{case} {k}");
+                }
                 checked += 1;
             }
         }
