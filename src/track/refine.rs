@@ -571,18 +571,13 @@ impl Scratch {
                     *c = class(x, y);
                 }
                 let from = n_out;
-                let (out, inn) = (&mut self.oct_u8[..total], &mut self.in_u8[..total]);
-                for (&c, &vf) in self.ring.iter().zip(vs) {
-                    // SAFETY: vf is an 8-bit level, an integer in 0..=255, so
-                    // representable as i32 (a plain truncating conversion)
-                    let b = (unsafe { vf.to_int_unchecked::<i32>() } & 255) as u8;
-                    // n_out, n_in < total: each counts some of the pixels
-                    // visited so far
-                    out[n_out] = b;
-                    n_out += (c == 1) as usize;
-                    inn[n_in] = b;
-                    n_in += (c == 2) as usize;
-                }
+                (n_out, n_in) = compact_rings(
+                    &self.ring,
+                    vs,
+                    (&mut self.oct_u8, n_out),
+                    (&mut self.in_u8, n_in),
+                    fast,
+                );
                 let len = n_out - from;
                 if len as f64 >= MIN_SIDE_PX {
                     *side = Some(rank_u8_padded(&self.oct_u8[from..], len, len / 2, fast) as f64);
@@ -667,9 +662,8 @@ unsafe fn rank_u8_avx2(buf: &[u8], n: usize, k: usize) -> u8 {
     for b in (0..8).rev() {
         let m = _mm256_set1_epi8((0xFFu8 << b) as i8);
         let t = _mm256_set1_epi8(val as i8);
-        let hits = |x: __m256i| {
-            _mm256_movemask_epi8(_mm256_cmpeq_epi8(_mm256_and_si256(x, m), t)) as u32
-        };
+        let hits =
+            |x: __m256i| _mm256_movemask_epi8(_mm256_cmpeq_epi8(_mm256_and_si256(x, m), t)) as u32;
         let mut c = 0u32;
         for j in 0..blocks - 1 {
             c += hits(load(j)).count_ones();
@@ -680,6 +674,110 @@ unsafe fn rank_u8_avx2(buf: &[u8], n: usize, k: usize) -> u8 {
         val |= (up as u8) << b;
     }
     val
+}
+
+/// Appends the levels of the ring-1 pixels (`ring[j] == 1`) of `vs` (8-bit
+/// levels) to `out` from `out.1` and those of the ring-2 pixels to `inn`
+/// from `inn.1`, in order; returns both lists' new lengths. Each list has
+/// room for all of `vs` and 32 more.
+#[inline(always)]
+fn compact_rings(
+    ring: &[u8],
+    vs: &[f32],
+    out: (&mut [u8], usize),
+    inn: (&mut [u8], usize),
+    fast: bool,
+) -> (usize, usize) {
+    let ((out, mut n_out), (inn, mut n_in)) = (out, inn);
+    let n = ring.len().min(vs.len());
+    assert!(out.len() >= n_out + n + 32 && inn.len() >= n_in + n + 32);
+    let mut j = 0;
+    #[cfg(target_arch = "x86_64")]
+    if fast {
+        // SAFETY: fast only where the CPU has AVX2 and POPCNT; the lists'
+        // room is checked above
+        unsafe { compact8_avx2(ring, vs, (out, &mut n_out), (inn, &mut n_in), &mut j) };
+    }
+    let _ = fast;
+    for (&c, &vf) in ring[j..n].iter().zip(&vs[j..n]) {
+        // SAFETY: vf is an 8-bit level, an integer in 0..=255, so
+        // representable as i32 (a plain truncating conversion)
+        let b = (unsafe { vf.to_int_unchecked::<i32>() } & 255) as u8;
+        // each is written at the list's end, which only a pixel of that
+        // ring extends (no branch)
+        out[n_out] = b;
+        n_out += (c == 1) as usize;
+        inn[n_in] = b;
+        n_in += (c == 2) as usize;
+    }
+    (n_out, n_in)
+}
+
+/// For each set of 8 bits, the positions of its set bits in order (then
+/// zeros): the shuffle that packs the bytes they mark to the front.
+const COMPRESS8: [[u8; 8]; 256] = {
+    let mut t = [[0u8; 8]; 256];
+    let mut m = 0;
+    while m < 256 {
+        let (mut b, mut k) = (0, 0);
+        while b < 8 {
+            if m & (1 << b) != 0 {
+                t[m][k] = b as u8;
+                k += 1;
+            }
+            b += 1;
+        }
+        m += 1;
+    }
+    t
+};
+
+/// [`compact_rings`]'s whole groups of 8 pixels from `*j` on: their levels
+/// packed to bytes, each ring's by a shuffle of [`COMPRESS8`], stored 8
+/// bytes at a time at the list's end (of which the ring's count is kept).
+///
+/// # Safety
+/// The CPU has AVX2 and POPCNT; the lists have room for 8 bytes past
+/// their ends at each group (their length checked by the caller).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,popcnt")]
+unsafe fn compact8_avx2(
+    ring: &[u8],
+    vs: &[f32],
+    out: (&mut [u8], &mut usize),
+    inn: (&mut [u8], &mut usize),
+    j: &mut usize,
+) {
+    use std::arch::x86_64::*;
+    let n = ring.len().min(vs.len());
+    let ((out, n_out), (inn, n_in)) = (out, inn);
+    let (one, two) = (_mm_set1_epi8(1), _mm_set1_epi8(2));
+    while *j + 8 <= n {
+        // SAFETY: *j + 8 <= n: 8 bytes of ring and 8 f32 of vs; the stores
+        // reach 8 bytes past each list's end, within its room
+        unsafe {
+            let v = _mm256_cvttps_epi32(_mm256_loadu_ps(vs.as_ptr().add(*j)));
+            let w = _mm_packus_epi32(_mm256_castsi256_si128(v), _mm256_extracti128_si256::<1>(v));
+            let b = _mm_packus_epi16(w, w);
+            let c = _mm_loadl_epi64(ring.as_ptr().add(*j) as *const __m128i);
+            let mo = (_mm_movemask_epi8(_mm_cmpeq_epi8(c, one)) & 0xFF) as usize;
+            let mi = (_mm_movemask_epi8(_mm_cmpeq_epi8(c, two)) & 0xFF) as usize;
+            let so = _mm_loadl_epi64(COMPRESS8[mo].as_ptr() as *const __m128i);
+            let si = _mm_loadl_epi64(COMPRESS8[mi].as_ptr() as *const __m128i);
+            debug_assert!(*n_out + 8 <= out.len() && *n_in + 8 <= inn.len());
+            _mm_storel_epi64(
+                out.as_mut_ptr().add(*n_out) as *mut __m128i,
+                _mm_shuffle_epi8(b, so),
+            );
+            _mm_storel_epi64(
+                inn.as_mut_ptr().add(*n_in) as *mut __m128i,
+                _mm_shuffle_epi8(b, si),
+            );
+            *n_out += (mo as u32).count_ones() as usize;
+            *n_in += (mi as u32).count_ones() as usize;
+        }
+        *j += 8;
+    }
 }
 
 /// Whether [`rank_u8_avx2`] can run here.
