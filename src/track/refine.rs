@@ -648,7 +648,7 @@ unsafe fn rank_u8_avx2(buf: &[u8], n: usize, k: usize) -> u8 {
     use std::arch::x86_64::*;
     let blocks = n.div_ceil(32);
     assert!(k < n && buf.len() >= blocks * 32);
-    let last = if n % 32 == 0 {
+    let last = if n.is_multiple_of(32) {
         u32::MAX
     } else {
         (1u32 << (n % 32)) - 1
