@@ -56,6 +56,10 @@ struct Scratch {
     vs: Vec<f32>,
     oct: Vec<u8>,
     keys: Vec<u32>,
+    /// The distances from the centre and the residuals of the pixels that
+    /// the last residual pass visited (at their places in `xs`).
+    rho: Vec<f32>,
+    rv: Vec<f32>,
     /// The levels of each octant's outer ring, and of the whole outer and
     /// inner rings (for the starting levels).
     ring_out: [Vec<f64>; OCTANTS],
@@ -1494,39 +1498,83 @@ struct Model {
 
 /// One pixel's terms: (in band 0/1, e, ramp 0/1, residual, unit normal x,
 /// unit normal y, u). Branch-free so that eight pixels go in one vector.
-#[inline(always)]
+#[cfg(test)]
 fn pixel(m: &Model, x: f32, y: f32, v: f32) -> (f32, f32, f32, f32, f32, f32, f32) {
+    let (inb, e, ramp, rv, nx, ny, u, _) = pixel_at::<false>(m, x, y, v, 0.0, 0.0);
+    (inb, e, ramp, rv, nx, ny, u)
+}
+
+/// [`pixel`]'s terms and the distance rho from the centre; with `STORED`,
+/// from the distance `rho_s` and residual `rv_s` that [`residuals_body`]
+/// found for this model (the same values, not computed again).
+#[inline(always)]
+fn pixel_at<const STORED: bool>(
+    m: &Model,
+    x: f32,
+    y: f32,
+    v: f32,
+    rho_s: f32,
+    rv_s: f32,
+) -> (f32, f32, f32, f32, f32, f32, f32, f32) {
     let dx = x - m.ox;
     let dy = y - m.oy;
-    let rho = (dx * dx + dy * dy).sqrt();
+    let rho = if STORED {
+        rho_s
+    } else {
+        (dx * dx + dy * dy).sqrt()
+    };
     let inb = ((rho - m.r).abs() <= m.band && rho > 1e-6) as u32 as f32;
     let u = (m.r - rho) * m.inv_wr;
     // the reference's e: 0 for u <= -1/2, 1 for u >= 1/2, u + 1/2 between
     let e = (u + 0.5).clamp(0.0, 1.0);
     let ramp = (u > -0.5 && u < 0.5) as u32 as f32;
-    let rv = v - (m.bg + m.amp * e);
+    let rv = if STORED { rv_s } else { v - (m.bg + m.amp * e) };
     let inv_rho = 1.0 / rho.max(1e-6);
-    (inb, e, ramp, rv, dx * inv_rho, dy * inv_rho, u)
+    (inb, e, ramp, rv, dx * inv_rho, dy * inv_rho, u, rho)
+}
+
+/// The pixels a pass of the fit reads: offsets, levels, and (for the
+/// normal equations after [`residuals_body`]) the distances and residuals it
+/// found.
+#[derive(Clone, Copy)]
+struct Px<'a> {
+    xs: &'a [f32],
+    ys: &'a [f32],
+    vs: &'a [f32],
+    rho: &'a [f32],
+    rv: &'a [f32],
 }
 
 /// |residual| bit patterns of the band pixels into `keys` (+inf for the
 /// others, which sort last); returns the number of band pixels.
 #[inline(always)]
-fn residuals_body(xs: &[f32], ys: &[f32], vs: &[f32], m: &Model, keys: &mut [u32]) -> usize {
+fn residuals_body(
+    xs: &[f32],
+    ys: &[f32],
+    vs: &[f32],
+    m: &Model,
+    keys: &mut [u32],
+    rho_out: &mut [f32],
+    rv_out: &mut [f32],
+) -> usize {
     let mut cnt = [0.0f32; LANES];
-    for (((x, y), v), k) in xs
+    for (((((x, y), v), k), ro), rvo) in xs
         .chunks_exact(LANES)
         .zip(ys.chunks_exact(LANES))
         .zip(vs.chunks_exact(LANES))
         .zip(keys.chunks_exact_mut(LANES))
+        .zip(rho_out.chunks_exact_mut(LANES))
+        .zip(rv_out.chunks_exact_mut(LANES))
     {
         for l in 0..LANES {
-            let (inb, _, _, rv, _, _, _) = pixel(m, x[l], y[l], v[l]);
+            let (inb, _, _, rv, _, _, _, rho) = pixel_at::<false>(m, x[l], y[l], v[l], 0.0, 0.0);
             k[l] = if inb > 0.0 {
                 rv.abs().to_bits()
             } else {
                 f32::INFINITY.to_bits()
             };
+            ro[l] = rho;
+            rvo[l] = rv;
             // exact: counts stay far below 2^24
             cnt[l] += inb;
         }
@@ -1540,16 +1588,19 @@ fn residuals_body(xs: &[f32], ys: &[f32], vs: &[f32], m: &Model, keys: &mut [u32
 /// Jacobian row of a pixel: `[g nx, g ny, g, 1, e, -g u]` with
 /// g = amp / w on the ramp and 0 on the flat parts.
 #[inline(always)]
-fn normal_body(xs: &[f32], ys: &[f32], vs: &[f32], m: &Model, kh: f32) -> [[f32; LANES]; 32] {
+fn normal_body<const STORED: bool>(p: Px, m: &Model, kh: f32) -> [[f32; LANES]; 32] {
     let mut acc = [[0.0f32; LANES]; 32];
     let ga = m.amp * m.inv_wr;
-    for ((x, y), v) in xs
-        .chunks_exact(LANES)
-        .zip(ys.chunks_exact(LANES))
-        .zip(vs.chunks_exact(LANES))
+    for ((((x, y), v), ro), rs) in
+        p.xs.chunks_exact(LANES)
+            .zip(p.ys.chunks_exact(LANES))
+            .zip(p.vs.chunks_exact(LANES))
+            .zip(p.rho.chunks_exact(LANES))
+            .zip(p.rv.chunks_exact(LANES))
     {
         for l in 0..LANES {
-            let (inb, e, ramp, rv, nx, ny, u) = pixel(m, x[l], y[l], v[l]);
+            let (inb, e, ramp, rv, nx, ny, u, _) =
+                pixel_at::<STORED>(m, x[l], y[l], v[l], ro[l], rs[l]);
             // Huber weight: 1 within kh, kh/|r| beyond (kh/0 = inf -> 1)
             let wt = (kh / rv.abs()).min(1.0) * inb;
             let g = ga * ramp;
@@ -1578,15 +1629,17 @@ fn normal_body(xs: &[f32], ys: &[f32], vs: &[f32], m: &Model, kh: f32) -> [[f32;
 /// count are not 0. Returns, per lane, the sums of wt, wt e (= wt e^2),
 /// wt rv, wt e rv and the band count (padded with 3 zero accumulators).
 #[inline(always)]
-fn flat_body(xs: &[f32], ys: &[f32], vs: &[f32], m: &Model, kh: f32) -> [[f32; LANES]; 8] {
+fn flat_body<const STORED: bool>(p: Px, m: &Model, kh: f32) -> [[f32; LANES]; 8] {
     let mut acc = [[0.0f32; LANES]; 8];
-    for ((x, y), v) in xs
-        .chunks_exact(LANES)
-        .zip(ys.chunks_exact(LANES))
-        .zip(vs.chunks_exact(LANES))
+    for ((((x, y), v), ro), rs) in
+        p.xs.chunks_exact(LANES)
+            .zip(p.ys.chunks_exact(LANES))
+            .zip(p.vs.chunks_exact(LANES))
+            .zip(p.rho.chunks_exact(LANES))
+            .zip(p.rv.chunks_exact(LANES))
     {
         for l in 0..LANES {
-            let (inb, e, _, rv, _, _, _) = pixel(m, x[l], y[l], v[l]);
+            let (inb, e, _, rv, _, _, _, _) = pixel_at::<STORED>(m, x[l], y[l], v[l], ro[l], rs[l]);
             let wt = (kh / rv.abs()).min(1.0) * inb;
             let we = wt * e;
             acc[0][l] += wt;
@@ -1658,46 +1711,61 @@ fn assemble(s: &[f32; 32], f: &[f32; 8]) -> [f64; 28] {
 /// [`normal_body`] over the ramp pixels and [`flat_body`] over the flat
 /// ones, summed in [`normal_body`]'s layout (the scalar path).
 #[inline(always)]
-fn normal_scalar(ramp: [&[f32]; 3], flat: [&[f32]; 3], m: &Model, kh: f32) -> [f64; 28] {
-    let s = normal_body(ramp[0], ramp[1], ramp[2], m, kh);
-    let f = flat_body(flat[0], flat[1], flat[2], m, kh);
+fn normal_scalar<const STORED: bool>(ramp: Px, flat: Px, m: &Model, kh: f32) -> [f64; 28] {
+    let s = normal_body::<STORED>(ramp, m, kh);
+    let f = flat_body::<STORED>(flat, m, kh);
     assemble(&lane_sums(&s), &lane_sums(&f))
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn normal_avx2(ramp: [&[f32]; 3], flat: [&[f32]; 3], m: &Model, kh: f32) -> [f64; 28] {
-    let s = normal_body(ramp[0], ramp[1], ramp[2], m, kh);
-    let f = flat_body(flat[0], flat[1], flat[2], m, kh);
+unsafe fn normal_avx2<const STORED: bool>(ramp: Px, flat: Px, m: &Model, kh: f32) -> [f64; 28] {
+    let s = normal_body::<STORED>(ramp, m, kh);
+    let f = flat_body::<STORED>(flat, m, kh);
     // SAFETY: this function runs only where the CPU has AVX2
     unsafe { assemble(&lane_sums_avx2(&s), &lane_sums_avx2(&f)) }
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn residuals_avx2(xs: &[f32], ys: &[f32], vs: &[f32], m: &Model, keys: &mut [u32]) -> usize {
-    residuals_body(xs, ys, vs, m, keys)
+unsafe fn residuals_avx2(
+    xs: &[f32],
+    ys: &[f32],
+    vs: &[f32],
+    m: &Model,
+    keys: &mut [u32],
+    rho_out: &mut [f32],
+    rv_out: &mut [f32],
+) -> usize {
+    residuals_body(xs, ys, vs, m, keys, rho_out, rv_out)
 }
 
 /// [`residuals_body`] over the `n` pixels from `at` (`n` a multiple of
-/// [`LANES`]), their keys appended to `sc.keys`.
+/// [`LANES`]), their keys appended to `sc.keys`, their distances and
+/// residuals kept (at the pixels' places) for the normal equations.
 fn residuals(sc: &mut Scratch, at: usize, n: usize, m: &Model, avx2: bool) -> usize {
     let k0 = sc.keys.len();
     sc.keys.resize(k0 + n, 0);
+    let len = sc.xs.len();
+    sc.rho.resize(len, 0.0);
+    sc.rv.resize(len, 0.0);
     let (xs, ys, vs) = (&sc.xs[at..at + n], &sc.ys[at..at + n], &sc.vs[at..at + n]);
+    let (rho, rv) = (&mut sc.rho[at..at + n], &mut sc.rv[at..at + n]);
     let keys = &mut sc.keys[k0..];
     #[cfg(target_arch = "x86_64")]
     if avx2 {
         // SAFETY: the CPU has AVX2 (checked by the caller via has_avx2)
-        return unsafe { residuals_avx2(xs, ys, vs, m, keys) };
+        return unsafe { residuals_avx2(xs, ys, vs, m, keys, rho, rv) };
     }
     let _ = avx2;
-    residuals_body(xs, ys, vs, m, keys)
+    residuals_body(xs, ys, vs, m, keys, rho, rv)
 }
 
 /// The normal equations over the `n` pixels from `at`: [`normal_body`] over
 /// the first `n_ramp` (which hold every ramp pixel), [`flat_body`] over the
-/// rest (both multiples of [`LANES`]).
+/// rest (both multiples of [`LANES`]). With `stored`, from the distances
+/// and residuals that [`residuals`] just found for the same pixels and
+/// model (the same sums, with less work).
 #[allow(clippy::too_many_arguments)]
 fn normal(
     sc: &Scratch,
@@ -1707,18 +1775,43 @@ fn normal(
     m: &Model,
     kh: f32,
     avx2: bool,
+    stored: bool,
 ) -> [f64; 28] {
     let n_ramp = n_ramp.min(n);
     let (r0, r1, r2) = (at, at + n_ramp, at + n);
-    let ramp = [&sc.xs[r0..r1], &sc.ys[r0..r1], &sc.vs[r0..r1]];
-    let flat = [&sc.xs[r1..r2], &sc.ys[r1..r2], &sc.vs[r1..r2]];
+    let part = |a: usize, b: usize| {
+        let (rho, rv) = if stored {
+            (&sc.rho[a..b], &sc.rv[a..b])
+        } else {
+            // (not read)
+            (&sc.xs[a..b], &sc.xs[a..b])
+        };
+        Px {
+            xs: &sc.xs[a..b],
+            ys: &sc.ys[a..b],
+            vs: &sc.vs[a..b],
+            rho,
+            rv,
+        }
+    };
+    let (ramp, flat) = (part(r0, r1), part(r1, r2));
     #[cfg(target_arch = "x86_64")]
     if avx2 {
         // SAFETY: the CPU has AVX2 (checked by the caller via has_avx2)
-        return unsafe { normal_avx2(ramp, flat, m, kh) };
+        return unsafe {
+            if stored {
+                normal_avx2::<true>(ramp, flat, m, kh)
+            } else {
+                normal_avx2::<false>(ramp, flat, m, kh)
+            }
+        };
     }
     let _ = avx2;
-    normal_scalar(ramp, flat, m, kh)
+    if stored {
+        normal_scalar::<true>(ramp, flat, m, kh)
+    } else {
+        normal_scalar::<false>(ramp, flat, m, kh)
+    }
 }
 
 /// Index in the 28-entry layout of [`normal_body`] of the (a, b) entry of
@@ -1920,7 +2013,10 @@ fn refine_disc_body(
             let n = sc.prefix_within(o, band + moved);
             // likewise every ramp pixel (|rho - r| < w/2) lies in this prefix
             let n_ramp = sc.prefix_within(o, 0.5 * wr + moved);
-            sums[o] = normal(sc, sc.seg[o], n_ramp, n, &model(o), kh, avx2);
+            // (the residual pass of this iteration, if any, found the
+            // distances and residuals of the same pixels and model)
+            let stored = iter < SCALE_ITERS;
+            sums[o] = normal(sc, sc.seg[o], n_ramp, n, &model(o), kh, avx2, stored);
             count += sums[o][27];
         }
         if count < 12.0 {
@@ -2314,8 +2410,9 @@ mod tests {
     }
 
     /// The normal equations of one octant's pixels: the same bits with and
-    /// without AVX2, and the sums of the per-pixel terms computed one by one
-    /// in f64.
+    /// without AVX2, computed afresh or from a residual pass's distances and
+    /// residuals, and the sums of the per-pixel terms computed one by one in
+    /// f64.
     #[test]
     fn normal_equations_equal_plain_sums() {
         let mut rng = ChaCha8Rng::seed_from_u64(12);
@@ -2364,14 +2461,26 @@ mod tests {
             pad(&mut sc);
             let n_ramp = n_on.div_ceil(LANES) * LANES;
             let n = sc.xs.len();
-            let scalar = normal(&sc, 0, n_ramp, n, &m, kh, false);
+            let scalar = normal(&sc, 0, n_ramp, n, &m, kh, false, false);
+            // and from the distances and residuals of a residual pass
+            residuals(&mut sc, 0, n, &m, false);
+            let stored = normal(&sc, 0, n_ramp, n, &m, kh, false, true);
+            assert_eq!(
+                stored.map(f64::to_bits),
+                scalar.map(f64::to_bits),
+                "case {case}"
+            );
             if has_avx2() {
-                let fast = normal(&sc, 0, n_ramp, n, &m, kh, true);
-                assert_eq!(
-                    fast.map(f64::to_bits),
-                    scalar.map(f64::to_bits),
-                    "case {case}"
-                );
+                for st in [false, true] {
+                    sc.rho.fill(f32::NAN);
+                    residuals(&mut sc, 0, n, &m, true);
+                    let fast = normal(&sc, 0, n_ramp, n, &m, kh, true, st);
+                    assert_eq!(
+                        fast.map(f64::to_bits),
+                        scalar.map(f64::to_bits),
+                        "case {case}"
+                    );
+                }
             }
             let mut plain = [0.0f64; 28];
             for k in 0..n {
