@@ -1708,22 +1708,51 @@ fn assemble(s: &[f32; 32], f: &[f32; 8]) -> [f64; 28] {
     out
 }
 
-/// [`normal_body`] over the ramp pixels and [`flat_body`] over the flat
-/// ones, summed in [`normal_body`]'s layout (the scalar path).
-#[inline(always)]
-fn normal_scalar<const STORED: bool>(ramp: Px, flat: Px, m: &Model, kh: f32) -> [f64; 28] {
-    let s = normal_body::<STORED>(ramp, m, kh);
-    let f = flat_body::<STORED>(flat, m, kh);
-    assemble(&lane_sums(&s), &lane_sums(&f))
+/// One octant's part of a pass of the fit: the octant, its first pixel,
+/// the lengths of its ramp prefix and of all its pixels (multiples of
+/// [`LANES`]; the ramp prefix holds every ramp pixel), and its model.
+#[derive(Debug, Clone, Copy)]
+struct Job {
+    o: usize,
+    at: usize,
+    n_ramp: usize,
+    n: usize,
+    m: Model,
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn normal_avx2<const STORED: bool>(ramp: Px, flat: Px, m: &Model, kh: f32) -> [f64; 28] {
-    let s = normal_body::<STORED>(ramp, m, kh);
-    let f = flat_body::<STORED>(flat, m, kh);
-    // SAFETY: this function runs only where the CPU has AVX2
-    unsafe { assemble(&lane_sums_avx2(&s), &lane_sums_avx2(&f)) }
+/// [`residuals_body`] over each job's pixels, their keys at the start of
+/// `sc.keys` (one job's after another; the jobs' total length of them),
+/// their distances and residuals kept (at the pixels' places) for the
+/// normal equations; returns the number of band pixels.
+fn residual_pass(sc: &mut Scratch, jobs: &[Job], avx2: bool) -> usize {
+    let total = jobs.iter().map(|j| j.n).sum();
+    // (only grown: every key of the pass is written)
+    if sc.keys.len() < total {
+        sc.keys.resize(total, 0);
+    }
+    let len = sc.xs.len();
+    sc.rho.resize(len, 0.0);
+    sc.rv.resize(len, 0.0);
+    // (each job's pixels in a function of its own: its loop vectorises
+    // where the slices are the function's arguments)
+    let (mut k0, mut count) = (0, 0);
+    for j in jobs {
+        let r = j.at..j.at + j.n;
+        let (xs, ys, vs) = (&sc.xs[r.clone()], &sc.ys[r.clone()], &sc.vs[r.clone()]);
+        let keys = &mut sc.keys[k0..k0 + j.n];
+        let (rho, rv) = (&mut sc.rho[r.clone()], &mut sc.rv[r]);
+        #[cfg(target_arch = "x86_64")]
+        if avx2 {
+            // SAFETY: the CPU has AVX2 (checked by the caller via has_avx2)
+            count += unsafe { residuals_avx2(xs, ys, vs, &j.m, keys, rho, rv) };
+            k0 += j.n;
+            continue;
+        }
+        let _ = avx2;
+        count += residuals_body(xs, ys, vs, &j.m, keys, rho, rv);
+        k0 += j.n;
+    }
+    count
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -1740,78 +1769,97 @@ unsafe fn residuals_avx2(
     residuals_body(xs, ys, vs, m, keys, rho_out, rv_out)
 }
 
-/// [`residuals_body`] over the `n` pixels from `at` (`n` a multiple of
-/// [`LANES`]), their keys appended to `sc.keys`, their distances and
-/// residuals kept (at the pixels' places) for the normal equations.
-fn residuals(sc: &mut Scratch, at: usize, n: usize, m: &Model, avx2: bool) -> usize {
-    let k0 = sc.keys.len();
-    sc.keys.resize(k0 + n, 0);
-    let len = sc.xs.len();
-    sc.rho.resize(len, 0.0);
-    sc.rv.resize(len, 0.0);
-    let (xs, ys, vs) = (&sc.xs[at..at + n], &sc.ys[at..at + n], &sc.vs[at..at + n]);
-    let (rho, rv) = (&mut sc.rho[at..at + n], &mut sc.rv[at..at + n]);
-    let keys = &mut sc.keys[k0..];
-    #[cfg(target_arch = "x86_64")]
-    if avx2 {
-        // SAFETY: the CPU has AVX2 (checked by the caller via has_avx2)
-        return unsafe { residuals_avx2(xs, ys, vs, m, keys, rho, rv) };
-    }
-    let _ = avx2;
-    residuals_body(xs, ys, vs, m, keys, rho, rv)
-}
-
-/// The normal equations over the `n` pixels from `at`: [`normal_body`] over
-/// the first `n_ramp` (which hold every ramp pixel), [`flat_body`] over the
-/// rest (both multiples of [`LANES`]). With `stored`, from the distances
-/// and residuals that [`residuals`] just found for the same pixels and
-/// model (the same sums, with less work).
-#[allow(clippy::too_many_arguments)]
-fn normal(
+/// The normal equations of each job's pixels, into `sums[job.o]`:
+/// [`normal_body`] over its ramp prefix, [`flat_body`] over the rest. With
+/// `stored`, from the distances and residuals that [`residual_pass`] just
+/// found for the same jobs (the same sums, with less work).
+fn normal_pass(
     sc: &Scratch,
-    at: usize,
-    n_ramp: usize,
-    n: usize,
-    m: &Model,
+    jobs: &[Job],
     kh: f32,
     avx2: bool,
     stored: bool,
-) -> [f64; 28] {
-    let n_ramp = n_ramp.min(n);
-    let (r0, r1, r2) = (at, at + n_ramp, at + n);
-    let part = |a: usize, b: usize| {
-        let (rho, rv) = if stored {
-            (&sc.rho[a..b], &sc.rv[a..b])
-        } else {
-            // (not read)
-            (&sc.xs[a..b], &sc.xs[a..b])
-        };
-        Px {
-            xs: &sc.xs[a..b],
-            ys: &sc.ys[a..b],
-            vs: &sc.vs[a..b],
-            rho,
-            rv,
-        }
-    };
-    let (ramp, flat) = (part(r0, r1), part(r1, r2));
+    sums: &mut [[f64; 28]; OCTANTS],
+) {
     #[cfg(target_arch = "x86_64")]
     if avx2 {
-        // SAFETY: the CPU has AVX2 (checked by the caller via has_avx2)
-        return unsafe {
-            if stored {
-                normal_avx2::<true>(ramp, flat, m, kh)
-            } else {
-                normal_avx2::<false>(ramp, flat, m, kh)
+        #[target_feature(enable = "avx2")]
+        unsafe fn with_avx2<const STORED: bool>(
+            sc: &Scratch,
+            jobs: &[Job],
+            kh: f32,
+            sums: &mut [[f64; 28]; OCTANTS],
+        ) {
+            for j in jobs {
+                let (ramp, flat) = job_pixels::<STORED>(sc, j);
+                let s = normal_body::<STORED>(ramp, &j.m, kh);
+                let f = flat_body::<STORED>(flat, &j.m, kh);
+                // SAFETY: this function runs only where the CPU has AVX2
+                sums[j.o] = unsafe { assemble(&lane_sums_avx2(&s), &lane_sums_avx2(&f)) };
             }
-        };
+        }
+        // SAFETY: the CPU has AVX2 (checked by the caller via has_avx2)
+        unsafe {
+            if stored {
+                with_avx2::<true>(sc, jobs, kh, sums)
+            } else {
+                with_avx2::<false>(sc, jobs, kh, sums)
+            }
+        }
+        return;
     }
     let _ = avx2;
-    if stored {
-        normal_scalar::<true>(ramp, flat, m, kh)
-    } else {
-        normal_scalar::<false>(ramp, flat, m, kh)
+    fn plain<const STORED: bool>(
+        sc: &Scratch,
+        jobs: &[Job],
+        kh: f32,
+        sums: &mut [[f64; 28]; OCTANTS],
+    ) {
+        for j in jobs {
+            let (ramp, flat) = job_pixels::<STORED>(sc, j);
+            let s = normal_body::<STORED>(ramp, &j.m, kh);
+            let f = flat_body::<STORED>(flat, &j.m, kh);
+            sums[j.o] = assemble(&lane_sums(&s), &lane_sums(&f));
+        }
     }
+    if stored {
+        plain::<true>(sc, jobs, kh, sums)
+    } else {
+        plain::<false>(sc, jobs, kh, sums)
+    }
+}
+
+/// A job's ramp prefix and the rest of its pixels (without `STORED`, the
+/// distances and residuals are not read: the offsets stand in for them).
+#[inline(always)]
+fn job_pixels<'a, const STORED: bool>(sc: &'a Scratch, j: &Job) -> (Px<'a>, Px<'a>) {
+    let n_ramp = j.n_ramp.min(j.n);
+    let r = j.at..j.at + j.n;
+    let (xs, ys, vs) = (&sc.xs[r.clone()], &sc.ys[r.clone()], &sc.vs[r.clone()]);
+    let (rho, rv) = if STORED {
+        (&sc.rho[r.clone()], &sc.rv[r])
+    } else {
+        (xs, xs)
+    };
+    let split = |v: &'a [f32]| v.split_at(n_ramp);
+    let ((x0, x1), (y0, y1), (v0, v1)) = (split(xs), split(ys), split(vs));
+    let ((p0, p1), (q0, q1)) = (split(rho), split(rv));
+    (
+        Px {
+            xs: x0,
+            ys: y0,
+            vs: v0,
+            rho: p0,
+            rv: q0,
+        },
+        Px {
+            xs: x1,
+            ys: y1,
+            vs: v1,
+            rho: p1,
+            rv: q1,
+        },
+    )
 }
 
 /// Index in the 28-entry layout of [`normal_body`] of the (a, b) entry of
@@ -1991,34 +2039,44 @@ fn refine_disc_body(
             bg: (bg + dev[o]) as f32,
             amp: (level - bg - dev[o]) as f32,
         };
+        // the active octants' pixels: those within band + moved, and the
+        // prefix that holds every ramp pixel (|rho - r| < w/2) likewise
+        let mut jobs = [Job {
+            o: 0,
+            at: 0,
+            n_ramp: 0,
+            n: 0,
+            m: model(0),
+        }; OCTANTS];
+        let mut n_jobs = 0;
+        for o in (0..OCTANTS).filter(|&o| active[o]) {
+            jobs[n_jobs] = Job {
+                o,
+                at: sc.seg[o],
+                n_ramp: sc.prefix_within(o, 0.5 * wr + moved),
+                n: sc.prefix_within(o, band + moved),
+                m: model(o),
+            };
+            n_jobs += 1;
+        }
         if iter < SCALE_ITERS {
             // Huber scale (robust residual sigma), settled after the first
             // iterations: the value of rank count/2 of |residual|
-            sc.keys.clear();
-            let mut count = 0;
-            for o in (0..OCTANTS).filter(|&o| active[o]) {
-                let n = sc.prefix_within(o, band + moved);
-                count += residuals(sc, sc.seg[o], n, &model(o), avx2);
-            }
+            let count = residual_pass(sc, &jobs[..n_jobs], avx2);
             if count < 12 {
                 return None;
             }
-            let med = rank_value(&mut sc.keys, count / 2);
+            let total = jobs[..n_jobs].iter().map(|j| j.n).sum();
+            let med = rank_value(&mut sc.keys[..total], count / 2);
             scale = (1.4826 * med).max(1e-6 * frame.max_level());
         }
         let kh = (2.0 * scale) as f32;
         let mut sums = [[0.0f64; 28]; OCTANTS];
-        let mut count = 0.0;
-        for o in (0..OCTANTS).filter(|&o| active[o]) {
-            let n = sc.prefix_within(o, band + moved);
-            // likewise every ramp pixel (|rho - r| < w/2) lies in this prefix
-            let n_ramp = sc.prefix_within(o, 0.5 * wr + moved);
-            // (the residual pass of this iteration, if any, found the
-            // distances and residuals of the same pixels and model)
-            let stored = iter < SCALE_ITERS;
-            sums[o] = normal(sc, sc.seg[o], n_ramp, n, &model(o), kh, avx2, stored);
-            count += sums[o][27];
-        }
+        // (the residual pass of this iteration, if any, found the distances
+        // and residuals of the same pixels and model)
+        let stored = iter < SCALE_ITERS;
+        normal_pass(sc, &jobs[..n_jobs], kh, avx2, stored, &mut sums);
+        let count: f64 = jobs[..n_jobs].iter().map(|j| sums[j.o][27]).sum();
         if count < 12.0 {
             return None;
         }
@@ -2461,10 +2519,22 @@ mod tests {
             pad(&mut sc);
             let n_ramp = n_on.div_ceil(LANES) * LANES;
             let n = sc.xs.len();
-            let scalar = normal(&sc, 0, n_ramp, n, &m, kh, false, false);
+            let job = [Job {
+                o: 3,
+                at: 0,
+                n_ramp,
+                n,
+                m,
+            }];
+            let normal = |sc: &Scratch, avx2: bool, stored: bool| {
+                let mut sums = [[f64::NAN; 28]; OCTANTS];
+                normal_pass(sc, &job, kh, avx2, stored, &mut sums);
+                sums[3]
+            };
+            let scalar = normal(&sc, false, false);
             // and from the distances and residuals of a residual pass
-            residuals(&mut sc, 0, n, &m, false);
-            let stored = normal(&sc, 0, n_ramp, n, &m, kh, false, true);
+            residual_pass(&mut sc, &job, false);
+            let stored = normal(&sc, false, true);
             assert_eq!(
                 stored.map(f64::to_bits),
                 scalar.map(f64::to_bits),
@@ -2473,8 +2543,8 @@ mod tests {
             if has_avx2() {
                 for st in [false, true] {
                     sc.rho.fill(f32::NAN);
-                    residuals(&mut sc, 0, n, &m, true);
-                    let fast = normal(&sc, 0, n_ramp, n, &m, kh, true, st);
+                    residual_pass(&mut sc, &job, true);
+                    let fast = normal(&sc, true, st);
                     assert_eq!(
                         fast.map(f64::to_bits),
                         scalar.map(f64::to_bits),
