@@ -2429,6 +2429,33 @@ mod tests {
         assert!(checked > 50_000, "{checked}");
     }
 
+    /// The rings' levels compacted with and without AVX2 are those a plain
+    /// filter keeps, in order, appended after what the lists held.
+    #[test]
+    fn compact_rings_equals_filter() {
+        let mut rng = ChaCha8Rng::seed_from_u64(15);
+        for case in 0..500 {
+            let n = rng.random_range(0..100usize);
+            let ring: Vec<u8> = (0..n).map(|_| rng.random_range(0..3u8)).collect();
+            let vs: Vec<f32> = (0..n).map(|_| rng.random_range(0..256) as f32).collect();
+            let (a0, b0) = (rng.random_range(0..20usize), rng.random_range(0..20usize));
+            let want = |c: u8| -> Vec<u8> {
+                ring.iter()
+                    .zip(&vs)
+                    .filter(|p| *p.0 == c)
+                    .map(|p| *p.1 as u8)
+                    .collect()
+            };
+            for fast in [false, has_avx2_popcnt()] {
+                let (mut out, mut inn) = (vec![7u8; a0 + n + 32], vec![9u8; b0 + n + 32]);
+                let (na, nb) = compact_rings(&ring, &vs, (&mut out, a0), (&mut inn, b0), fast);
+                assert_eq!(&out[a0..na], &want(1)[..], "case {case}, fast {fast}");
+                assert_eq!(&inn[b0..nb], &want(2)[..], "case {case}, fast {fast}");
+                assert!(out[..a0].iter().all(|&v| v == 7) && inn[..b0].iter().all(|&v| v == 9));
+            }
+        }
+    }
+
     /// The starting levels of 8-bit frames, by bits, equal those by
     /// selection and the reference's, on random annuli of integer levels
     /// (few, many and tied).
