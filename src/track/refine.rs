@@ -1790,13 +1790,10 @@ fn normal_pass(
             kh: f32,
             sums: &mut [[f64; 28]; OCTANTS],
         ) {
-            for j in jobs {
-                let (ramp, flat) = job_pixels::<STORED>(sc, j);
-                let s = normal_body::<STORED>(ramp, &j.m, kh);
-                let f = flat_body::<STORED>(flat, &j.m, kh);
+            normal_pass_body::<STORED>(sc, jobs, kh, sums, |s, f| {
                 // SAFETY: this function runs only where the CPU has AVX2
-                sums[j.o] = unsafe { assemble(&lane_sums_avx2(&s), &lane_sums_avx2(&f)) };
-            }
+                unsafe { assemble(&lane_sums_avx2(s), &lane_sums_avx2(f)) }
+            })
         }
         // SAFETY: the CPU has AVX2 (checked by the caller via has_avx2)
         unsafe {
@@ -1809,23 +1806,30 @@ fn normal_pass(
         return;
     }
     let _ = avx2;
-    fn plain<const STORED: bool>(
-        sc: &Scratch,
-        jobs: &[Job],
-        kh: f32,
-        sums: &mut [[f64; 28]; OCTANTS],
-    ) {
-        for j in jobs {
-            let (ramp, flat) = job_pixels::<STORED>(sc, j);
-            let s = normal_body::<STORED>(ramp, &j.m, kh);
-            let f = flat_body::<STORED>(flat, &j.m, kh);
-            sums[j.o] = assemble(&lane_sums(&s), &lane_sums(&f));
-        }
-    }
+    let plain =
+        |s: &[[f32; LANES]; 32], f: &[[f32; LANES]; 8]| assemble(&lane_sums(s), &lane_sums(f));
     if stored {
-        plain::<true>(sc, jobs, kh, sums)
+        normal_pass_body::<true>(sc, jobs, kh, sums, plain)
     } else {
-        plain::<false>(sc, jobs, kh, sums)
+        normal_pass_body::<false>(sc, jobs, kh, sums, plain)
+    }
+}
+
+/// [`normal_pass`]'s loop, its lane sums taken by `sum` (from the ramp's
+/// accumulators and the flat part's).
+#[inline(always)]
+fn normal_pass_body<const STORED: bool>(
+    sc: &Scratch,
+    jobs: &[Job],
+    kh: f32,
+    sums: &mut [[f64; 28]; OCTANTS],
+    sum: impl Fn(&[[f32; LANES]; 32], &[[f32; LANES]; 8]) -> [f64; 28],
+) {
+    for j in jobs {
+        let (ramp, flat) = job_pixels::<STORED>(sc, j);
+        let s = normal_body::<STORED>(ramp, &j.m, kh);
+        let f = flat_body::<STORED>(flat, &j.m, kh);
+        sums[j.o] = sum(&s, &f);
     }
 }
 
