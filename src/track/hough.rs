@@ -282,14 +282,14 @@ fn sobel_row<T: Level>(up: &[T], mid: &[T], dn: &[T], gx: &mut [i32], gy: &mut [
 /// vectorises (16-bit lanes). Faster than counting them in a table: the
 /// table's scattered increments are one dependent load and store a value.
 #[inline(always)]
-fn rank_by_bisection(v: &[u16], k: usize, top: u16) -> u16 {
+pub(crate) fn rank_by_bisection<T: Copy + Into<u16>>(v: &[T], k: usize, top: u16) -> u16 {
     let (mut lo, mut hi) = (0u16, top);
     while lo < hi {
         let t = lo + (hi - lo) / 2;
         // in blocks whose counts fit the 16-bit lanes
         let le: usize = v
             .chunks(u16::MAX as usize)
-            .map(|c| c.iter().fold(0u16, |a, &x| a + (x <= t) as u16) as usize)
+            .map(|c| c.iter().fold(0u16, |a, &x| a + (x.into() <= t) as u16) as usize)
             .sum();
         if le > k {
             hi = t;

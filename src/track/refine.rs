@@ -34,8 +34,8 @@
 use super::hough::CellMap;
 use super::hough::{
     accept_fit, converged, dist2, gathering_point, has_avx2, masks_settled, median_of, octant,
-    rank_value, Detection, FitLevels, FrontCache, HoughOptions, OctantSums, StageClock,
-    GATHER_STEP_PX, MIN_OCTANTS, MIN_SIDE_PX, OCTANTS, OCTANT_PRIOR_PX, SCALE_ITERS,
+    rank_by_bisection, rank_value, Detection, FitLevels, FrontCache, HoughOptions, OctantSums,
+    StageClock, GATHER_STEP_PX, MIN_OCTANTS, MIN_SIDE_PX, OCTANTS, OCTANT_PRIOR_PX, SCALE_ITERS,
 };
 use crate::render::frames::{GrayFrame, Pixels, Polarity};
 
@@ -84,7 +84,7 @@ struct Scratch {
     ty: Vec<f32>,
     tv: Vec<f32>,
     /// Whether the levels are those of an 8-bit frame (integers 0..=255):
-    /// the starting levels' medians are then found bit by bit ([`rank_u8`]).
+    /// the starting levels' medians are then found bit by bit ([`rank_u8_padded`]).
     u8_levels: bool,
     /// The column intervals the neighbours' masks cover on the current row
     /// (of [`gather`]).
@@ -622,27 +622,12 @@ impl Scratch {
     }
 }
 
-/// The level of rank `k` (0-based, ascending) among the 8-bit levels `v`
-/// (`k < v.len()`), as sorting them and taking `v[k]` gives: found bit by
-/// bit from the top, each bit by counting the levels that share the bits
-/// found so far and have this one clear (no branch on the levels).
-fn rank_u8(v: &[u8], k: usize) -> u8 {
-    debug_assert!(k < v.len());
-    let mut k = k;
-    let mut val = 0u8;
-    for b in (0..8).rev() {
-        let mask = 0xFFu8 << b;
-        let c = v.iter().filter(|&&x| x & mask == val).count();
-        let up = (k >= c) as usize;
-        k -= c * up;
-        val |= (up as u8) << b;
-    }
-    val
-}
-
-/// [`rank_u8`] of the first `n` levels of `buf`, 32 at a time with AVX2
-/// (each bit's count from compare masks; the last block's bits past `n`
-/// cleared). `buf` reaches at least to the end of the last block.
+/// The level of rank `k` (0-based, ascending; `k < n`) among the first `n`
+/// 8-bit levels of `buf`, as sorting them and taking the k-th gives: found
+/// bit by bit from the top, each bit by counting the levels that share the
+/// bits found so far and have this one clear, 32 levels at a time with AVX2
+/// compare masks (the last block's bits past `n` cleared). `buf` reaches at
+/// least to the end of the last block.
 ///
 /// # Safety
 /// The CPU has AVX2 and POPCNT.
@@ -796,8 +781,9 @@ fn has_avx2_popcnt() -> bool {
     }
 }
 
-/// [`rank_u8`] of the first `n` levels of `buf`, which holds at least 31
-/// more (their values do not matter).
+/// The level of rank `k` among the first `n` 8-bit levels of `buf`, which
+/// holds at least 31 more (their values do not matter): [`rank_u8_avx2`]
+/// where `fast`, else [`rank_by_bisection`].
 #[inline(always)]
 fn rank_u8_padded(buf: &[u8], n: usize, k: usize, fast: bool) -> u8 {
     #[cfg(target_arch = "x86_64")]
@@ -807,7 +793,7 @@ fn rank_u8_padded(buf: &[u8], n: usize, k: usize, fast: bool) -> u8 {
         return unsafe { rank_u8_avx2(buf, n, k) };
     }
     let _ = fast;
-    rank_u8(&buf[..n], k)
+    rank_by_bisection(&buf[..n], k, u8::MAX as u16) as u8
 }
 
 /// Candidates near each other (the reference's `near`), found through a grid
@@ -1723,8 +1709,8 @@ struct Job {
 /// [`residuals_body`] over each job's pixels, their keys at the start of
 /// `sc.keys` (one job's after another; the jobs' total length of them),
 /// their distances and residuals kept (at the pixels' places) for the
-/// normal equations; returns the number of band pixels.
-fn residual_pass(sc: &mut Scratch, jobs: &[Job], avx2: bool) -> usize {
+/// normal equations; returns the number of band pixels and of keys.
+fn residual_pass(sc: &mut Scratch, jobs: &[Job], avx2: bool) -> (usize, usize) {
     let total = jobs.iter().map(|j| j.n).sum();
     // (only grown: every key of the pass is written)
     if sc.keys.len() < total {
@@ -1740,19 +1726,18 @@ fn residual_pass(sc: &mut Scratch, jobs: &[Job], avx2: bool) -> usize {
         let r = j.at..j.at + j.n;
         let (xs, ys, vs) = (&sc.xs[r.clone()], &sc.ys[r.clone()], &sc.vs[r.clone()]);
         let keys = &mut sc.keys[k0..k0 + j.n];
+        k0 += j.n;
         let (rho, rv) = (&mut sc.rho[r.clone()], &mut sc.rv[r]);
         #[cfg(target_arch = "x86_64")]
         if avx2 {
             // SAFETY: the CPU has AVX2 (checked by the caller via has_avx2)
             count += unsafe { residuals_avx2(xs, ys, vs, &j.m, keys, rho, rv) };
-            k0 += j.n;
             continue;
         }
         let _ = avx2;
         count += residuals_body(xs, ys, vs, &j.m, keys, rho, rv);
-        k0 += j.n;
     }
-    count
+    (count, total)
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -2066,11 +2051,10 @@ fn refine_disc_body(
         if iter < SCALE_ITERS {
             // Huber scale (robust residual sigma), settled after the first
             // iterations: the value of rank count/2 of |residual|
-            let count = residual_pass(sc, &jobs[..n_jobs], avx2);
+            let (count, total) = residual_pass(sc, &jobs[..n_jobs], avx2);
             if count < 12 {
                 return None;
             }
-            let total = jobs[..n_jobs].iter().map(|j| j.n).sum();
             let med = rank_value(&mut sc.keys[..total], count / 2);
             scale = (1.4826 * med).max(1e-6 * frame.max_level());
         }
@@ -2401,8 +2385,9 @@ mod tests {
         assert!(exact_rows > 100_000, "{exact_rows}");
     }
 
-    /// The level of rank k found bit by bit (plain, and with AVX2 from a
-    /// buffer padded with random levels) is that of sorting, for every
+    /// The level of rank k of 8-bit levels (by bisection, and bit by bit
+    /// with AVX2, from a buffer padded with random levels) is that of
+    /// sorting, for every
     /// rank of random lists of 8-bit levels (empty to 600 long, with few
     /// distinct levels and with all of them).
     #[test]
@@ -2423,7 +2408,6 @@ mod tests {
             let mut padded = v.clone();
             padded.extend((0..32).map(|_| rng.random::<u8>()));
             for (k, &want) in sorted.iter().enumerate() {
-                assert_eq!(rank_u8(&v, k), want, "case {case}, n {n}, k {k}");
                 for fast in [false, has_avx2_popcnt()] {
                     assert_eq!(rank_u8_padded(&padded, n, k, fast), want, "{case} {k}");
                 }
