@@ -3,11 +3,14 @@
 //! contrast 140, noise sigma 4): medians over repetitions, one thread, then
 //! all threads (rayon) over a batch of frames.
 //!
-//! cargo run --release --example detect_speed -- [N_DISCS] [REPS] [coarse|full|reference] [nobatch]
+//! cargo run --release --example detect_speed -- [N_DISCS] [REPS] [coarse|full|reference] [nobatch] [write=DIR]
 //!
 //! `coarse`: the Hough stage only (no refinement); `reference`: the slow
 //! reference refinement; `full` (default): `detect_circles`. `nobatch`
 //! skips the all-threads batch (for profiling the one-thread runs).
+//! `write=DIR` also writes the 8 frames as `DIR/00000K.png` with their discs
+//! in `DIR/truth.csv` (`frame,x_px,y_px,r_px`), for timing other detectors
+//! (OpenCV: `scripts/opencv_compare.py DIR`) on exactly these frames.
 //!
 //! One-thread figures are given twice: from wall-clock time and from the
 //! thread's CPU time (Linux `clock_gettime(CLOCK_THREAD_CPUTIME_ID)`), which a
@@ -15,6 +18,7 @@
 //! thread waits for a core).
 
 use gdamp::render::frames::{random_discs, render_frame, FrameOptions, GrayFrame, Polarity, Scene};
+use gdamp::track::frames_io::write_png;
 use gdamp::track::hough::{detect_circles, detect_circles_reference, HoughOptions};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -73,9 +77,27 @@ fn main() -> anyhow::Result<()> {
         noise_sigma: 4.0,
         ..Default::default()
     };
-    let frames: Vec<GrayFrame> = (0..8)
-        .map(|k| render_frame(&random_scene(&mut rng, 1024, 15.0, n_discs, 1.0), &fo, k))
+    let scenes: Vec<Scene> = (0..8)
+        .map(|_| random_scene(&mut rng, 1024, 15.0, n_discs, 1.0))
+        .collect();
+    let frames: Vec<GrayFrame> = scenes
+        .iter()
+        .zip(0u64..)
+        .map(|(s, k)| render_frame(s, &fo, k))
         .collect::<Result<_, _>>()?;
+    if let Some(dir) = args.iter().find_map(|a| a.strip_prefix("write=")) {
+        let dir = std::path::Path::new(dir);
+        std::fs::create_dir_all(dir)?;
+        let mut truth = String::from("frame,x_px,y_px,r_px\n");
+        for (k, (s, f)) in scenes.iter().zip(&frames).enumerate() {
+            write_png(&dir.join(format!("{k:06}.png")), f)?;
+            for d in &s.discs {
+                truth += &format!("{k},{},{},{}\n", d.x_px, d.y_px, d.r_px);
+            }
+        }
+        std::fs::write(dir.join("truth.csv"), truth)?;
+        println!("wrote {} frames and truth.csv to {}", frames.len(), dir.display());
+    }
     let opts = HoughOptions {
         polarity: Some(Polarity::Dark),
         refine: mode != "coarse",
@@ -135,7 +157,7 @@ fn main() -> anyhow::Result<()> {
         println!("  stages (CPU ms, medians): {}", line.join(", "));
     }
     // END stages
-    if args.get(3).is_some_and(|s| s == "nobatch") {
+    if args.iter().skip(3).any(|s| s == "nobatch") {
         return Ok(());
     }
     let batch: Vec<&GrayFrame> = (0..4).flat_map(|_| frames.iter()).collect();
