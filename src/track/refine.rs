@@ -1568,15 +1568,22 @@ fn residuals_body(
     cnt.iter().sum::<f32>() as usize
 }
 
-/// Normal equations of the Huber-weighted Gauss-Newton step, per lane: the
-/// 21 upper entries of J^T W J row by row, then J^T W r, then the band pixel
-/// count (28 accumulators, padded with 4 zero ones to whole groups of 8).
-/// Jacobian row of a pixel: `[g nx, g ny, g, 1, e, -g u]` with
-/// g = amp / w on the ramp and 0 on the flat parts.
+/// Normal equations of the Huber-weighted Gauss-Newton step over a ramp
+/// prefix, per lane, as the few sums they are made of ([`assemble`] forms
+/// the entries). Jacobian row of a pixel: `[g nx, g ny, g, 1, e, -g u]`
+/// with g = amp / w on the ramp and 0 on the flat parts; on the ramp
+/// e = u + 1/2, so every entry of a ramp pixel is a multiple of one of the
+/// products of `[nx, ny, 1, u]` with each other and with the residual. So
+/// the sums are, with the ramp pixels' Huber weights wr: wr times nx^2,
+/// nx ny, nx, nx u, ny^2, ny, ny u, 1, u, u^2 (0..10), wr rv times nx, ny,
+/// 1, u (10..14); with the weights wf of the prefix's flat pixels: wf, wf e,
+/// wf rv, wf e rv (14..18, as in [`flat_body`]); and the band pixel count
+/// (18), padded with 5 zero accumulators to whole groups of 8. (19 sums
+/// instead of the 28 entries: fewer products, and accumulators that nearly
+/// fit the registers.)
 #[inline(always)]
-fn normal_body<const STORED: bool>(p: Px, m: &Model, kh: f32) -> [[f32; LANES]; 32] {
-    let mut acc = [[0.0f32; LANES]; 32];
-    let ga = m.amp * m.inv_wr;
+fn normal_body<const STORED: bool>(p: Px, m: &Model, kh: f32) -> [[f32; LANES]; 24] {
+    let mut acc = [[0.0f32; LANES]; 24];
     for ((((x, y), v), ro), rs) in
         p.xs.chunks_exact(LANES)
             .zip(p.ys.chunks_exact(LANES))
@@ -1589,21 +1596,30 @@ fn normal_body<const STORED: bool>(p: Px, m: &Model, kh: f32) -> [[f32; LANES]; 
                 pixel_at::<STORED>(m, x[l], y[l], v[l], ro[l], rs[l]);
             // Huber weight: 1 within kh, kh/|r| beyond (kh/0 = inf -> 1)
             let wt = (kh / rv.abs()).min(1.0) * inb;
-            let g = ga * ramp;
-            let j = [g * nx, g * ny, g, 1.0, e, -g * u];
-            let mut k = 0;
-            #[allow(clippy::needless_range_loop)] // the upper triangle
-            for a in 0..6 {
-                let wa = wt * j[a];
-                for b in a..6 {
-                    acc[k][l] += wa * j[b];
-                    k += 1;
-                }
-            }
-            for a in 0..6 {
-                acc[21 + a][l] += wt * j[a] * rv;
-            }
-            acc[27][l] += inb;
+            let wr = wt * ramp;
+            let wf = wt - wr;
+            let (a, b, c) = (wr * nx, wr * ny, wr * u);
+            acc[0][l] += a * nx;
+            acc[1][l] += a * ny;
+            acc[2][l] += a;
+            acc[3][l] += a * u;
+            acc[4][l] += b * ny;
+            acc[5][l] += b;
+            acc[6][l] += b * u;
+            acc[7][l] += wr;
+            acc[8][l] += c;
+            acc[9][l] += c * u;
+            let wrv = wr * rv;
+            acc[10][l] += wrv * nx;
+            acc[11][l] += wrv * ny;
+            acc[12][l] += wrv;
+            acc[13][l] += wrv * u;
+            let we = wf * e;
+            acc[14][l] += wf;
+            acc[15][l] += we;
+            acc[16][l] += wf * rv;
+            acc[17][l] += we * rv;
+            acc[18][l] += inb;
         }
     }
     acc
@@ -1677,21 +1693,53 @@ unsafe fn lane_sums_avx2<const N: usize>(acc: &[[f32; LANES]; N]) -> [f32; N] {
     out
 }
 
-/// The 28 sums of [`normal_body`]'s layout from the lane sums of the ramp
-/// pixels (`s`) and of the flat ones (`f`, [`flat_body`]'s).
+/// The 28 sums of the normal equations (the 21 upper entries of J^T W J
+/// row by row, in the parameters (cx, cy, r, B, A, w), then J^T W r, then
+/// the band pixel count) from the lane sums of a ramp prefix (`s`, of
+/// [`normal_body`]) and of the flat pixels after it (`f`, of
+/// [`flat_body`]), for the ramp's slope `ga` = amp / w.
 #[inline(always)]
-fn assemble(s: &[f32; 32], f: &[f32; 8]) -> [f64; 28] {
-    let mut out = [0.0f64; 28];
-    for (o, &v) in out.iter_mut().zip(s) {
-        *o = v as f64;
-    }
-    out[15] += f[0] as f64;
-    out[16] += f[1] as f64;
-    out[18] += f[1] as f64;
-    out[24] += f[2] as f64;
-    out[25] += f[3] as f64;
-    out[27] += f[4] as f64;
-    out
+fn assemble(s: &[f32; 24], f: &[f32; 8], ga: f32) -> [f64; 28] {
+    let s: [f64; 24] = s.map(f64::from);
+    let f: [f64; 8] = f.map(f64::from);
+    let (g, g2) = (ga as f64, ga as f64 * ga as f64);
+    let (nxx, nxy, nx, nxu, nyy, ny, nyu, one, u, uu) =
+        (s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8], s[9]);
+    let (rnx, rny, r1, ru) = (s[10], s[11], s[12], s[13]);
+    // flat pixels of the prefix and after it: e is 0 or 1, so e^2 = e
+    let (f1, fe, frv, ferv) = (s[14] + f[0], s[15] + f[1], s[16] + f[2], s[17] + f[3]);
+    // ramp sums of e times nx, ny, 1, u (e = u + 1/2)
+    let (enx, eny, e1, eu) = (nxu + 0.5 * nx, nyu + 0.5 * ny, u + 0.5 * one, uu + 0.5 * u);
+    [
+        g2 * nxx,
+        g2 * nxy,
+        g2 * nx,
+        g * nx,
+        g * enx,
+        -g2 * nxu,
+        g2 * nyy,
+        g2 * ny,
+        g * ny,
+        g * eny,
+        -g2 * nyu,
+        g2 * one,
+        g * one,
+        g * e1,
+        -g2 * u,
+        one + f1,
+        e1 + fe,
+        -g * u,
+        eu + 0.5 * e1 + fe,
+        -g * eu,
+        g2 * uu,
+        g * rnx,
+        g * rny,
+        g * r1,
+        r1 + frv,
+        ru + 0.5 * r1 + ferv,
+        -g * ru,
+        s[18] + f[4],
+    ]
 }
 
 /// One octant's part of a pass of the fit: the octant, its first pixel,
@@ -1775,9 +1823,9 @@ fn normal_pass(
             kh: f32,
             sums: &mut [[f64; 28]; OCTANTS],
         ) {
-            normal_pass_body::<STORED>(sc, jobs, kh, sums, |s, f| {
+            normal_pass_body::<STORED>(sc, jobs, kh, sums, |s, f, ga| {
                 // SAFETY: this function runs only where the CPU has AVX2
-                unsafe { assemble(&lane_sums_avx2(s), &lane_sums_avx2(f)) }
+                unsafe { assemble(&lane_sums_avx2(s), &lane_sums_avx2(f), ga) }
             })
         }
         // SAFETY: the CPU has AVX2 (checked by the caller via has_avx2)
@@ -1791,8 +1839,9 @@ fn normal_pass(
         return;
     }
     let _ = avx2;
-    let plain =
-        |s: &[[f32; LANES]; 32], f: &[[f32; LANES]; 8]| assemble(&lane_sums(s), &lane_sums(f));
+    let plain = |s: &[[f32; LANES]; 24], f: &[[f32; LANES]; 8], ga: f32| {
+        assemble(&lane_sums(s), &lane_sums(f), ga)
+    };
     if stored {
         normal_pass_body::<true>(sc, jobs, kh, sums, plain)
     } else {
@@ -1808,13 +1857,13 @@ fn normal_pass_body<const STORED: bool>(
     jobs: &[Job],
     kh: f32,
     sums: &mut [[f64; 28]; OCTANTS],
-    sum: impl Fn(&[[f32; LANES]; 32], &[[f32; LANES]; 8]) -> [f64; 28],
+    sum: impl Fn(&[[f32; LANES]; 24], &[[f32; LANES]; 8], f32) -> [f64; 28],
 ) {
     for j in jobs {
         let (ramp, flat) = job_pixels::<STORED>(sc, j);
         let s = normal_body::<STORED>(ramp, &j.m, kh);
         let f = flat_body::<STORED>(flat, &j.m, kh);
-        sums[j.o] = sum(&s, &f);
+        sums[j.o] = sum(&s, &f, j.m.amp * j.m.inv_wr);
     }
 }
 
