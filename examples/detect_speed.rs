@@ -96,7 +96,11 @@ fn main() -> anyhow::Result<()> {
             }
         }
         std::fs::write(dir.join("truth.csv"), truth)?;
-        println!("wrote {} frames and truth.csv to {}", frames.len(), dir.display());
+        println!(
+            "wrote {} frames and truth.csv to {}",
+            frames.len(),
+            dir.display()
+        );
     }
     let opts = HoughOptions {
         polarity: Some(Polarity::Dark),

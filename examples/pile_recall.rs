@@ -2,13 +2,20 @@
 //! renderer's `truth.csv`: beads overlap at different depths, so only those
 //! showing at least `MIN_VISIBLE` (default 0.5) of their disc are expected
 //! to be found. A detection matched (Hungarian, within half a radius) to any
-//! true bead, however hidden, is not counted as false.
+//! true bead, however hidden, is not counted as false. The centre errors are
+//! those of the pairs of one matching of all detections to the beads showing
+//! at least `MIN_VISIBLE`, taken for the beads showing at least 0.9 (so that
+//! a detection of a less visible bead is not scored as a poor detection of
+//! a more visible one near it). A stricter count follows: one matching of
+//! all detections to all beads, however hidden, so that a detection nearer
+//! a hidden bead than a visible one is that hidden bead's; the visible beads
+//! matched in it, and their centre errors.
 //!
 //! gdamp simulate --preset bannerman2011 --particles --duration-s 0.4 --out SIM
 //! gdamp render SIM --out FRAMES && gdamp track FRAMES --out OUT
 //! cargo run --release --example pile_recall -- FRAMES OUT [MIN_VISIBLE]
 
-use gdamp::track::score::{score_circles, Circle};
+use gdamp::track::score::{match_circles, score_circles, Circle};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
@@ -77,8 +84,28 @@ fn main() -> anyhow::Result<()> {
     let bands = [(min_vis, 0.7), (0.7, 0.9), (0.9, 1.01)];
     let mut hit = [0usize; 3];
     let mut n = [0usize; 3];
-    let (mut n_found, mut n_false, mut se, mut n_m) = (0usize, 0usize, 0.0, 0usize);
+    let (mut n_found, mut n_false) = (0usize, 0usize);
+    // squared centre errors of the beads showing at least 0.9
+    let mut d2: Vec<f64> = Vec::new();
+    // the strict count: beads showing at least MIN_VISIBLE and 0.9 matched
+    // among all beads, and the squared centre errors of the latter
+    let (mut strict_vis, mut strict_09, mut strict_d2) = (0usize, 0usize, Vec::new());
     for (t, f) in frames.values() {
+        let all: Vec<Circle> = t.iter().map(|p| p.0).collect();
+        for (i, _, e2) in match_circles(f, &all, 0.5) {
+            strict_vis += (t[i].1 >= min_vis) as usize;
+            if t[i].1 >= 0.9 {
+                strict_09 += 1;
+                strict_d2.push(e2);
+            }
+        }
+        let shown: Vec<&(Circle, f64)> = t.iter().filter(|(_, v)| *v >= min_vis).collect();
+        let circles: Vec<Circle> = shown.iter().map(|p| p.0).collect();
+        for (i, _, e2) in match_circles(f, &circles, 0.5) {
+            if shown[i].1 >= 0.9 {
+                d2.push(e2);
+            }
+        }
         for (b, &(lo, hi)) in bands.iter().enumerate() {
             let sel: Vec<Circle> = t
                 .iter()
@@ -88,12 +115,7 @@ fn main() -> anyhow::Result<()> {
             let s_sel = score_circles(f, &sel, 0.5);
             n[b] += sel.len();
             hit[b] += s_sel.n_matched;
-            if b == 2 {
-                se += s_sel.sum_d2;
-                n_m += s_sel.n_matched;
-            }
         }
-        let all: Vec<Circle> = t.iter().map(|p| p.0).collect();
         let s = score_circles(f, &all, 0.5);
         n_found += f.len();
         n_false += f.len() - s.n_matched;
@@ -113,10 +135,24 @@ fn main() -> anyhow::Result<()> {
             hit[b] as f64 / n[b].max(1) as f64
         );
     }
+    d2.sort_by(|a, b| a.total_cmp(b));
+    let q = |p: f64| {
+        d2.get((p * (d2.len() as f64 - 1.0)).round() as usize)
+            .map_or(f64::NAN, |v| v.sqrt())
+    };
     println!(
-        "detections {n_found}, matching no bead {n_false} (precision {:.4}); centre RMS of beads >= 0.9 visible {:.4} px",
+        "detections {n_found}, matching no bead {n_false} (precision {:.4}); centre error of the {} beads >= 0.9 visible found: RMS {:.4} px, median {:.4} px, 90th percentile {:.4} px",
         1.0 - n_false as f64 / n_found.max(1) as f64,
-        (se / n_m.max(1) as f64).sqrt()
+        d2.len(),
+        (d2.iter().sum::<f64>() / d2.len().max(1) as f64).sqrt(),
+        q(0.5),
+        q(0.9)
+    );
+    println!(
+        "strict (each detection the bead nearest it of any visibility): recall {:.4} of beads >= {min_vis} visible, {:.4} of beads >= 0.9 visible, whose centre RMS {:.4} px",
+        strict_vis as f64 / tot.max(1) as f64,
+        strict_09 as f64 / n[2].max(1) as f64,
+        (strict_d2.iter().sum::<f64>() / strict_d2.len().max(1) as f64).sqrt()
     );
     Ok(())
 }

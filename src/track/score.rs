@@ -166,10 +166,15 @@ impl Score {
     }
 }
 
-/// Scores `found` against `truth`: Hungarian matching on squared centre
-/// distance; a pair counts when its distance is below `gate_fraction` times
-/// the true radius (0.5 in the issue).
-pub fn score_circles(found: &[Circle], truth: &[Circle], gate_fraction: f64) -> Score {
+/// The pairs of a one-to-one matching of `found` to `truth` (Hungarian, on
+/// squared centre distance) whose distance is below `gate_fraction` times
+/// the true radius: (index in `truth`, index in `found`, squared distance),
+/// in the order of `truth`.
+pub fn match_circles(
+    found: &[Circle],
+    truth: &[Circle],
+    gate_fraction: f64,
+) -> Vec<(usize, usize, f64)> {
     let (n, m) = (truth.len(), found.len());
     let big = 1e12;
     let mut cost = vec![big; n * m];
@@ -181,20 +186,27 @@ pub fn score_circles(found: &[Circle], truth: &[Circle], gate_fraction: f64) -> 
             }
         }
     }
-    let assign = hungarian(&cost, n, m);
+    hungarian(&cost, n, m)
+        .into_iter()
+        .enumerate()
+        .filter_map(|(i, a)| a.map(|j| (i, j, cost[i * m + j])))
+        .filter(|p| p.2 < big)
+        .collect()
+}
+
+/// Scores `found` against `truth` by [`match_circles`] (a pair counts when
+/// its distance is below `gate_fraction` times the true radius: 0.5 in the
+/// issue).
+pub fn score_circles(found: &[Circle], truth: &[Circle], gate_fraction: f64) -> Score {
     let mut s = Score {
-        n_true: n,
-        n_found: m,
+        n_true: truth.len(),
+        n_found: found.len(),
         ..Default::default()
     };
-    for (i, a) in assign.iter().enumerate() {
-        if let Some(j) = *a {
-            if cost[i * m + j] < big {
-                s.n_matched += 1;
-                s.sum_d2 += cost[i * m + j];
-                s.sum_dr2 += (truth[i].r_px - found[j].r_px).powi(2);
-            }
-        }
+    for (i, j, d2) in match_circles(found, truth, gate_fraction) {
+        s.n_matched += 1;
+        s.sum_d2 += d2;
+        s.sum_dr2 += (truth[i].r_px - found[j].r_px).powi(2);
     }
     s
 }
