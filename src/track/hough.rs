@@ -1892,40 +1892,6 @@ impl OctantSums {
     }
 }
 
-/// How a disc fit ended, if it did not fail on the way: a disc and its
-/// levels, or (a fit with the radius free) a radius outside the range.
-pub(crate) enum FitEnd {
-    Disc(Detection, FitLevels),
-    RadiusOut,
-}
-
-/// A disc fit with the radius free, then, if the radius left the range (1 px
-/// of slack), the same fit with the radius held at the range's value nearest
-/// the start ([`held_radius`]): `fit(hold)` makes one. The radius range is a
-/// constraint on the solution, and the free fit leaves it where part of the
-/// rim has no contrast (a bead against a dark wall, or in front of one of
-/// its own shade) and the band there reaches another edge: the radius then
-/// grows to take that edge in, and the centre goes with it. Held, the
-/// radius leaves the centre to the rim that shows. The held fit must pass
-/// [`accept_fit`]'s tests as any other.
-pub(crate) fn fit_holding_radius(
-    mut fit: impl FnMut(bool) -> Option<FitEnd>,
-) -> Option<(Detection, FitLevels)> {
-    match fit(false)? {
-        FitEnd::Disc(d, l) => Some((d, l)),
-        FitEnd::RadiusOut => match fit(true)? {
-            FitEnd::Disc(d, l) => Some((d, l)),
-            FitEnd::RadiusOut => None,
-        },
-    }
-}
-
-/// The radius a fit with the radius held keeps: the start's, moved into the
-/// radius range.
-pub(crate) fn held_radius(r: f64, opts: &HoughOptions) -> f64 {
-    r.clamp(opts.radius_min_px, opts.radius_max_px)
-}
-
 /// The end of a fit of the coarse circle `d` (the reference's and the fast
 /// one): the fitted disc and its levels, if it is a disc. A disc must stand
 /// out from the residual noise of its own fit (a ghost in an empty gap fits
@@ -1933,9 +1899,8 @@ pub(crate) fn held_radius(r: f64, opts: &HoughOptions) -> f64 {
 /// active octants stand out ([`OctantSums::stands_out`]; each octant's model
 /// contrast L - B - b_o has the disc's sign `sign`). And the centre (cx, cy)
 /// moved by at most half a radius, the radius `r` lies in the range (1 px
-/// of slack; else [`FitEnd::RadiusOut`], for [`fit_holding_radius`] to fit
-/// again with the radius held), and the edge width `wr` has not grown to
-/// its bound, half the radius (a diffuse glow, a halo or shading, not a rim).
+/// of slack), and the edge width `wr` has not grown to its bound, half the
+/// radius (a diffuse glow, a halo or shading, not a rim).
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn accept_fit(
     d: &Detection,
@@ -1946,16 +1911,14 @@ pub(crate) fn accept_fit(
     (level, bg, dev): (f64, f64, [f64; OCTANTS]),
     active: &[bool; OCTANTS],
     sums: &[OctantSums; OCTANTS],
-) -> Option<FitEnd> {
-    if !(r >= opts.radius_min_px - 1.0 && r <= opts.radius_max_px + 1.0) {
-        return Some(FitEnd::RadiusOut);
-    }
+) -> Option<(Detection, FitLevels)> {
     let strong = (0..OCTANTS)
         .filter(|&o| active[o] && sums[o].stands_out((level - bg - dev[o]) * sign, sign, scale))
         .count();
     let moved = ((cx - d.x_px).powi(2) + (cy - d.y_px).powi(2)).sqrt();
+    let in_range = r >= opts.radius_min_px - 1.0 && r <= opts.radius_max_px + 1.0;
     let diffuse = wr >= 0.999 * (0.5 * r).max(0.3);
-    if strong < MIN_OCTANTS || moved > 0.5 * d.r_px || diffuse {
+    if strong < MIN_OCTANTS || moved > 0.5 * d.r_px || !in_range || diffuse {
         return None;
     }
     let det = Detection {
@@ -1965,7 +1928,7 @@ pub(crate) fn accept_fit(
         score: d.score,
         polarity: d.polarity,
     };
-    Some(FitEnd::Disc(det, FitLevels { wr, level, bg, dev }))
+    Some((det, FitLevels { wr, level, bg, dev }))
 }
 
 /// The octant of the offset (dx, dy): 45-degree sectors told apart by the
@@ -2035,26 +1998,8 @@ fn refine_disc_reference(
     opts: &HoughOptions,
     warm: Option<&FitLevels>,
 ) -> Option<(Detection, FitLevels)> {
-    fit_holding_radius(|hold| fit_disc_reference(frame, d, neigh, opts, warm, hold))
-}
-
-/// One fit of [`refine_disc_reference`], with the radius free or (`hold_r`)
-/// held at [`held_radius`].
-fn fit_disc_reference(
-    frame: &GrayFrame,
-    d: &Detection,
-    neigh: &[(f64, f64, f64)],
-    opts: &HoughOptions,
-    warm: Option<&FitLevels>,
-    hold_r: bool,
-) -> Option<FitEnd> {
     const NP: usize = 6 + OCTANTS;
-    let (mut cx, mut cy) = (d.x_px, d.y_px);
-    let mut r = if hold_r {
-        held_radius(d.r_px, opts)
-    } else {
-        d.r_px
-    };
+    let (mut cx, mut cy, mut r) = (d.x_px, d.y_px, d.r_px);
     let sign = if d.polarity == Polarity::Dark {
         -1.0
     } else {
@@ -2182,12 +2127,6 @@ fn fit_disc_reference(
                 jtj[(k, k)] = 1.0;
                 jtr[k] = 0.0;
             }
-        }
-        if hold_r {
-            jtj.row_mut(2).fill(0.0);
-            jtj.column_mut(2).fill(0.0);
-            jtj[(2, 2)] = 1.0;
-            jtr[2] = 0.0;
         }
         for a in 0..NP {
             jtj[(a, a)] *= 1.0 + 1e-6;

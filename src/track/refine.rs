@@ -33,8 +33,8 @@
 
 use super::hough::CellMap;
 use super::hough::{
-    accept_fit, converged, dist2, fit_holding_radius, gathering_point, held_radius, has_avx2, masks_settled, median_of, octant,
-    rank_by_bisection, rank_value, Detection, FitEnd, FitLevels, FrontCache, HoughOptions, OctantSums,
+    accept_fit, converged, dist2, gathering_point, has_avx2, masks_settled, median_of, octant,
+    rank_by_bisection, rank_value, Detection, FitLevels, FrontCache, HoughOptions, OctantSums,
     StageClock, GATHER_STEP_PX, MIN_OCTANTS, MIN_SIDE_PX, OCTANTS, OCTANT_PRIOR_PX, SCALE_ITERS,
 };
 use crate::render::frames::{GrayFrame, Pixels, Polarity};
@@ -1969,18 +1969,16 @@ fn refine_disc(
             opts: &HoughOptions,
             sc: &mut Scratch,
             warm: Option<&FitLevels>,
-            hold_r: bool,
-        ) -> Option<FitEnd> {
-            refine_disc_body(frame, d, neigh, opts, sc, warm, hold_r)
+        ) -> Option<(Detection, FitLevels)> {
+            refine_disc_body(frame, d, neigh, opts, sc, warm)
         }
         // SAFETY: the CPU has AVX2
-        return fit_holding_radius(|hold| unsafe { avx2(frame, d, neigh, opts, sc, warm, hold) });
+        return unsafe { avx2(frame, d, neigh, opts, sc, warm) };
     }
-    fit_holding_radius(|hold| refine_disc_body(frame, d, neigh, opts, sc, warm, hold))
+    refine_disc_body(frame, d, neigh, opts, sc, warm)
 }
 
-/// One fit of [`refine_disc`], with the radius free or (`hold_r`) held at
-/// [`held_radius`]; compiled with and without AVX2.
+/// [`refine_disc`], compiled with and without AVX2.
 #[inline(always)]
 fn refine_disc_body(
     frame: &GrayFrame,
@@ -1989,15 +1987,9 @@ fn refine_disc_body(
     opts: &HoughOptions,
     sc: &mut Scratch,
     warm: Option<&FitLevels>,
-    hold_r: bool,
-) -> Option<FitEnd> {
+) -> Option<(Detection, FitLevels)> {
     let avx2 = has_avx2();
-    let (mut cx, mut cy) = (d.x_px, d.y_px);
-    let mut r = if hold_r {
-        held_radius(d.r_px, opts)
-    } else {
-        d.r_px
-    };
+    let (mut cx, mut cy, mut r) = (d.x_px, d.y_px, d.r_px);
     let sign = if d.polarity == Polarity::Dark {
         -1.0
     } else {
@@ -2169,16 +2161,6 @@ fn refine_disc_body(
             for b in 0..a {
                 a6[a][b] = a6[b][a];
             }
-        }
-        if hold_r {
-            // the radius's row and column out of the system (the deviations
-            // eliminated from it are those of the system without them)
-            for k in 0..6 {
-                a6[2][k] = 0.0;
-                a6[k][2] = 0.0;
-            }
-            a6[2][2] = 1.0;
-            b6[2] = 0.0;
         }
         let ds = nalgebra::Matrix6::from_fn(|i, j| a6[i][j])
             .cholesky()?
