@@ -43,6 +43,35 @@ fn demo_runs_every_stage_and_names_the_planted_effect() {
     }
     // 500 fps over 5 s, frames 0..=2500
     assert_eq!(r.render.frames, 2501);
+    // every detection is a bead (hidden or not) within half a radius: none
+    // on the box's walls, whose dark corners can look like a disc over a few
+    // octants of its rim
+    let truth = read_rows(
+        &out.join("frames/truth.csv"),
+        &["frame", "x_px", "y_px", "r_px"],
+    );
+    let found = read_rows(
+        &out.join("track/detections.csv"),
+        &["frame", "x_px", "y_px"],
+    );
+    let mut beads: std::collections::BTreeMap<i64, Vec<(f64, f64, f64)>> = Default::default();
+    for t in &truth {
+        beads
+            .entry(t[0] as i64)
+            .or_default()
+            .push((t[1], t[2], t[3]));
+    }
+    let off = found
+        .iter()
+        .filter(|d| {
+            beads.get(&(d[0] as i64)).is_none_or(|b| {
+                b.iter()
+                    .all(|&(x, y, r)| (x - d[1]).hypot(y - d[2]) > 0.5 * r)
+            })
+        })
+        .count();
+    assert!(found.len() > 10_000, "{} detections", found.len());
+    assert_eq!(off, 0, "{off} of {} detections match no bead", found.len());
     assert_eq!(r.track.frames_with_box, r.track.frames);
     // the tracked box within 0.05 px (25 um) RMS of the simulator's
     assert!(
@@ -87,4 +116,20 @@ fn demo_runs_every_stage_and_names_the_planted_effect() {
     ] {
         assert!(md.contains(link), "report.md does not link {link}");
     }
+}
+
+/// The rows of a CSV file as numbers, in the order of `cols`.
+fn read_rows(path: &std::path::Path, cols: &[&str]) -> Vec<Vec<f64>> {
+    let mut rd = csv::Reader::from_path(path).unwrap();
+    let head = rd.headers().unwrap().clone();
+    let idx: Vec<usize> = cols
+        .iter()
+        .map(|c| head.iter().position(|h| h == *c).unwrap())
+        .collect();
+    rd.records()
+        .map(|r| {
+            let r = r.unwrap();
+            idx.iter().map(|&i| r[i].parse().unwrap()).collect()
+        })
+        .collect()
 }

@@ -92,6 +92,7 @@ fn render_then_track_recovers_box_and_beads() {
         "frames",
         "frames_failed",
         "detections",
+        "detections_outside_box",
         "tracks",
         "decode_s",
         "detect_s",
@@ -105,6 +106,7 @@ fn render_then_track_recovers_box_and_beads() {
     assert_eq!(s["frames_failed"], 0);
     assert_eq!(s["tracks"], 12, "{s}");
     assert_eq!(s["detections"], 51 * 12);
+    assert_eq!(s["detections_outside_box"], 0, "{s}");
 
     // box against box_truth.csv, in px
     let bt = read_csv(&frames.join("box_truth.csv"));

@@ -71,7 +71,9 @@ pub struct Cmd {
     /// Frames a bead may go missing before its track ends.
     #[arg(long, value_name = "N", default_value_t = 3)]
     pub max_gap_frames: usize,
-    /// Do not look for the box.
+    /// Do not look for the box. (Where the box is found, circles whose centres
+    /// lie outside its interior, on or beyond the walls, are dropped and
+    /// counted as `detections_outside_box` in the --json summary.)
     #[arg(long)]
     pub no_box: bool,
     /// Polarity of the box walls; default: that of the beads (dark if both).
@@ -197,6 +199,7 @@ pub fn run(a: Cmd) -> anyhow::Result<()> {
             "frames": s.frames,
             "frames_failed": s.frames_failed,
             "detections": s.detections,
+            "detections_outside_box": s.detections_outside_box,
             "tracks": s.tracks,
             "frames_with_box": s.frames_with_box,
             "decode_s": s.decode_s,
@@ -323,6 +326,7 @@ fn run_folders(a: Cmd) -> anyhow::Result<()> {
                 "folder": name, "status": "ok", "out": out,
                 "frames": s.frames, "frames_failed": s.frames_failed,
                 "detections": s.detections, "tracks": s.tracks,
+                "detections_outside_box": s.detections_outside_box,
                 "frames_with_box": s.frames_with_box, "wall_s": s.wall_s,
             }),
             Err(e) => serde_json::json!({

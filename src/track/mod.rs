@@ -71,8 +71,11 @@ pub struct TrackSummary {
     pub frames: usize,
     /// Frames that could not be read or did not match the first frame's size.
     pub frames_failed: usize,
-    /// Circles detected, all frames.
+    /// Circles detected, all frames (those inside the box where it was found).
     pub detections: usize,
+    /// Circles dropped because their centres lay outside the box's interior
+    /// (on or beyond its walls), all frames.
+    pub detections_outside_box: usize,
     /// Tracks started.
     pub tracks: usize,
     /// Frames in which the box was found.
@@ -97,6 +100,8 @@ struct FrameResult {
     size: (usize, usize),
     dets: Vec<Detection>,
     found_box: Option<BoxFound>,
+    /// Circles dropped as outside the box.
+    outside: usize,
     decode_s: f64,
     detect_s: f64,
     overlay_s: f64,
@@ -108,17 +113,39 @@ fn csv_writer(dir: &Path, name: &str, header: &str) -> Result<crate::io::AtomicF
     Ok(f)
 }
 
-/// Measures one decoded frame: circles, then box (needs no circles).
+/// Measures one decoded frame: circles, then box (needs no circles). Where
+/// the box is found, the circles whose centres lie outside its interior are
+/// dropped ([`inside_box`]); returns how many.
 pub fn measure_frame(
     frame: &GrayFrame,
     opts: &TrackOptions,
-) -> Result<(Vec<Detection>, Option<BoxFound>)> {
+) -> Result<(Vec<Detection>, Option<BoxFound>, usize)> {
     let dets = detect_circles(frame, &opts.hough)?;
     let found_box = match &opts.box_finder {
         Some(b) => walls::find_box(frame, b)?,
         None => None,
     };
-    Ok((dets, found_box))
+    let n = dets.len();
+    let dets = match &found_box {
+        Some(b) => dets.into_iter().filter(|d| inside_box(d, b)).collect(),
+        None => dets,
+    };
+    let outside = n - dets.len();
+    Ok((dets, found_box, outside))
+}
+
+/// Whether a circle can be a bead in the box: its centre at least half its
+/// radius inside the walls' inner faces. (A bead touching a wall has its
+/// centre a whole radius inside; half of it is left for the errors of the
+/// faces and of the radius. A dark corner of the walls themselves can look
+/// like a disc over a few octants of its rim: that circle's centre lies on
+/// the walls.)
+pub fn inside_box(d: &Detection, b: &BoxFound) -> bool {
+    let m = 0.5 * d.r_px;
+    d.x_px >= b.left_px + m
+        && d.x_px <= b.right_px - m
+        && d.y_px >= b.top_px + m
+        && d.y_px <= b.bottom_px - m
 }
 
 fn process_one(path: &Path, index: usize, opts: &TrackOptions) -> Result<FrameResult> {
@@ -127,7 +154,7 @@ fn process_one(path: &Path, index: usize, opts: &TrackOptions) -> Result<FrameRe
     let t1 = Instant::now();
     // a bad parameter stays a parameter error (fatal for the run); anything
     // else is this frame's problem
-    let (dets, found_box) = measure_frame(&frame, opts).map_err(|e| match e {
+    let (dets, found_box, outside) = measure_frame(&frame, opts).map_err(|e| match e {
         Error::Param { .. } => e,
         other => Error::file(path, other.to_string()),
     })?;
@@ -141,6 +168,7 @@ fn process_one(path: &Path, index: usize, opts: &TrackOptions) -> Result<FrameRe
         size: (frame.width, frame.height),
         dets,
         found_box,
+        outside,
         decode_s: (t1 - t0).as_secs_f64(),
         detect_s: (t2 - t1).as_secs_f64(),
         overlay_s: (t3 - t2).as_secs_f64(),
@@ -252,6 +280,7 @@ pub fn track_frames(dir: &Path, out: &Path, opts: &TrackOptions) -> Result<Track
             let t1 = Instant::now();
             sum.link_s += (t1 - t0).as_secs_f64();
             sum.detections += r.dets.len();
+            sum.detections_outside_box += r.outside;
             for d in &r.dets {
                 writeln!(
                     det_csv,
@@ -385,4 +414,48 @@ pub fn write_overlay(
     .write_image(&rgb, w as u32, h as u32, image::ExtendedColorType::Rgb8)
     .map_err(|e| Error::file(path, format!("cannot encode overlay: {e}")))?;
     crate::io::write_atomic(path, &buf)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::render::frames::Polarity;
+
+    /// A bead touching a wall is inside; a circle centred on a wall, or
+    /// beyond it, is not; half a radius is left for the errors.
+    #[test]
+    fn inside_box_keeps_beads_and_drops_circles_on_the_walls() {
+        let b = BoxFound {
+            x_px: 100.0,
+            y_px: 60.0,
+            left_px: 50.0,
+            right_px: 150.0,
+            top_px: 30.0,
+            bottom_px: 90.0,
+        };
+        let d = |x: f64, y: f64| Detection {
+            x_px: x,
+            y_px: y,
+            r_px: 10.0,
+            score: 1.0,
+            polarity: Polarity::Dark,
+        };
+        // touching the left wall, the top, the bottom right corner; in the middle
+        for (x, y) in [(60.0, 60.0), (100.0, 40.0), (140.0, 80.0), (100.0, 60.0)] {
+            assert!(inside_box(&d(x, y), &b), "({x}, {y})");
+        }
+        // half a radius into a face is still inside (errors of faces and radius)
+        assert!(inside_box(&d(55.0, 60.0), &b));
+        assert!(inside_box(&d(100.0, 85.0), &b));
+        // on a wall's corner, on a wall, beyond one
+        for (x, y) in [
+            (49.0, 29.0),
+            (54.9, 60.0),
+            (100.0, 85.1),
+            (160.0, 60.0),
+            (100.0, 20.0),
+        ] {
+            assert!(!inside_box(&d(x, y), &b), "({x}, {y})");
+        }
+    }
 }
