@@ -92,7 +92,10 @@ fn main() -> anyhow::Result<()> {
     let (mut strict_vis, mut strict_09, mut strict_d2) = (0usize, 0usize, Vec::new());
     for (t, f) in frames.values() {
         let all: Vec<Circle> = t.iter().map(|p| p.0).collect();
-        for (i, _, e2) in match_circles(f, &all, 0.5) {
+        let to_all = match_circles(f, &all, 0.5);
+        n_found += f.len();
+        n_false += f.len() - to_all.len();
+        for (i, _, e2) in to_all {
             strict_vis += (t[i].1 >= min_vis) as usize;
             if t[i].1 >= 0.9 {
                 strict_09 += 1;
@@ -116,9 +119,6 @@ fn main() -> anyhow::Result<()> {
             n[b] += sel.len();
             hit[b] += s_sel.n_matched;
         }
-        let s = score_circles(f, &all, 0.5);
-        n_found += f.len();
-        n_false += f.len() - s.n_matched;
     }
     let tot: usize = n.iter().sum();
     let tot_hit: usize = hit.iter().sum();

@@ -1614,12 +1614,9 @@ fn normal_body<const STORED: bool>(p: Px, m: &Model, kh: f32) -> [[f32; LANES]; 
             acc[11][l] += wrv * ny;
             acc[12][l] += wrv;
             acc[13][l] += wrv * u;
-            let we = wf * e;
-            acc[14][l] += wf;
-            acc[15][l] += we;
-            acc[16][l] += wf * rv;
-            acc[17][l] += we * rv;
-            acc[18][l] += inb;
+            for (k, t) in flat_terms(wf, e, rv, inb).into_iter().enumerate() {
+                acc[14 + k][l] += t;
+            }
         }
     }
     acc
@@ -1643,15 +1640,22 @@ fn flat_body<const STORED: bool>(p: Px, m: &Model, kh: f32) -> [[f32; LANES]; 8]
         for l in 0..LANES {
             let (inb, e, _, rv, _, _, _, _) = pixel_at::<STORED>(m, x[l], y[l], v[l], ro[l], rs[l]);
             let wt = (kh / rv.abs()).min(1.0) * inb;
-            let we = wt * e;
-            acc[0][l] += wt;
-            acc[1][l] += we;
-            acc[2][l] += wt * rv;
-            acc[3][l] += we * rv;
-            acc[4][l] += inb;
+            for (k, t) in flat_terms(wt, e, rv, inb).into_iter().enumerate() {
+                acc[k][l] += t;
+            }
         }
     }
     acc
+}
+
+/// A flat pixel's terms of the normal equations, for its Huber weight `w`,
+/// level fraction `e` (0 or 1), residual `rv` and band flag `inb`: w, w e,
+/// w rv, w e rv and `inb` (the sums of [`flat_body`], and those of the flat
+/// pixels of a ramp prefix in [`normal_body`]).
+#[inline(always)]
+fn flat_terms(w: f32, e: f32, rv: f32, inb: f32) -> [f32; 5] {
+    let we = w * e;
+    [w, we, w * rv, we * rv, inb]
 }
 
 /// Each accumulator's sum over its lanes, pairwise:
